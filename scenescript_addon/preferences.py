@@ -1,0 +1,9 @@
+"""(to be written)"""
+
+
+def register():
+    pass
+
+
+def unregister():
+    pass
