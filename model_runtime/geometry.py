@@ -19,7 +19,7 @@ from dataclasses import dataclass, replace
 
 import numpy as np
 
-from .language import BBox, Door, Entity, LineError, Opening, Scene, Wall, Window
+from .language import MIN_WALL_LENGTH, BBox, Door, Entity, LineError, Opening, Scene, Wall, Window
 
 CORNER_TOL = 0.05  # m: endpoints closer than this are one corner
 MAX_OPENING_OFFSET = 0.35  # m: farthest an opening's centre may lie from its wall's line
@@ -65,8 +65,13 @@ def wall_from_frame(template: Wall, origin, yaw: float, length: float, height: f
 
 
 def wall_corners(wall: Wall) -> np.ndarray:
-    """(4, 3): a, b, b raised by the height, a raised by the height."""
-    a, b = np.array(wall.a, float), np.array(wall.b, float)
+    """(4, 3): a, b, b raised by the height, a raised by the height.
+
+    Both bottom corners stand at the wall's base (the lower of a_z and b_z), as its
+    slab does; in the dataset a_z == b_z, so this is a and b themselves."""
+    base = wall_base(wall)
+    a = np.array([wall.a[0], wall.a[1], base], float)
+    b = np.array([wall.b[0], wall.b[1], base], float)
     up = np.array([0.0, 0.0, wall.height])
     return np.stack([a, b, b + up, a + up])
 
@@ -80,12 +85,17 @@ def opening_corners(opening: Opening, wall: Wall | None) -> np.ndarray:
     return np.stack([c - du - dz, c + du - dz, c + du + dz, c - du + dz])
 
 
+def opening_wall(opening: Opening, walls: dict[int, Wall]) -> Wall | None:
+    """The wall an opening's frame follows: wall0, or wall1 where wall0 is missing."""
+    return next((walls[i] for i in opening.wall_ids if i in walls), None)
+
+
 def entity_corners(entity: Entity, walls: dict[int, Wall]) -> np.ndarray:
     """The 4 corners the metric compares; for openings, in their first wall's plane."""
     if isinstance(entity, Wall):
         return wall_corners(entity)
     if isinstance(entity, Opening):
-        return opening_corners(entity, walls.get(entity.wall0_id))
+        return opening_corners(entity, opening_wall(entity, walls))
     raise TypeError(f"{type(entity).__name__} has no 4-corner rectangle")
 
 
@@ -109,10 +119,21 @@ def offset_on_wall(point, wall: Wall) -> tuple[float, float]:
     return float(p @ u), float(u[0] * p[1] - u[1] * p[0])
 
 
+def _offset_and_length(point, wall: Wall) -> tuple[float, float, float]:
+    """`offset_on_wall` and the wall's length in plain floats: this runs for every
+    opening-wall pair, where numpy's per-call cost on 2-vectors would dominate."""
+    dx, dy = wall.b[0] - wall.a[0], wall.b[1] - wall.a[1]
+    length = math.hypot(dx, dy)
+    ux, uy = (dx / length, dy / length) if length > 0 else (1.0, 0.0)
+    px, py = point[0] - wall.a[0], point[1] - wall.a[1]
+    return px * ux + py * uy, ux * py - uy * px, length
+
+
 def _fits_on_wall(opening: Opening, wall: Wall, offset: float = MAX_OPENING_OFFSET) -> str | None:
     """None if the opening lies on the wall, else why not."""
-    s, d = offset_on_wall(opening.position, wall)
-    _, length = wall_vector(wall)
+    s, d, length = _offset_and_length(opening.position, wall)
+    if length < MIN_WALL_LENGTH:
+        return f"stands on wall {wall.id}, which has zero length"
     if abs(d) > offset:
         return f"lies {abs(d):.2f} m off wall {wall.id}"
     half = opening.width / 2
@@ -147,6 +168,10 @@ def check_openings(scene: Scene) -> list[LineError]:
         if o.wall1_id == o.wall0_id:
             errors.append(LineError(o.line, f"{kind} {o.id}: wall0_id and wall1_id are the same wall"))
             continue
+        if o.wall1_id != -1 and not are_parallel(walls[o.wall0_id], walls[o.wall1_id]):
+            errors.append(LineError(o.line, f"{kind} {o.id}: walls {o.wall0_id} and {o.wall1_id} are not "
+                                            "parallel, so no opening passes through both"))
+            continue
         why = next((r for r in (_fits_on_wall(o, walls[i]) for i in o.wall_ids) if r), None)
         if why:
             errors.append(LineError(o.line, f"{kind} {o.id} {why}"))
@@ -174,8 +199,8 @@ def check_openings(scene: Scene) -> list[LineError]:
 
 def nearest_walls(opening: Opening, walls: list[Wall], offset: float = MAX_OPENING_OFFSET) -> list[Wall]:
     """Walls the opening fits on, nearest first."""
-    fits = [w for w in walls if wall_vector(w)[1] > 0 and _fits_on_wall(opening, w, offset) is None]
-    return sorted(fits, key=lambda w: abs(offset_on_wall(opening.position, w)[1]))
+    fits = [w for w in walls if _fits_on_wall(opening, w, offset) is None]
+    return sorted(fits, key=lambda w: abs(_offset_and_length(opening.position, w)[1]))
 
 
 def attach_opening(opening: Opening, walls: list[Wall], *, second_wall: bool | None = None) -> Opening | None:
@@ -193,7 +218,7 @@ def attach_opening(opening: Opening, walls: list[Wall], *, second_wall: bool | N
     wall0 = opening.wall0_id if ok(opening.wall0_id) else (candidates[0].id if candidates else None)
     if wall0 is None:
         return None
-    if opening.wall1_id != wall0 and ok(opening.wall1_id):
+    if opening.wall1_id != wall0 and ok(opening.wall1_id) and are_parallel(by_id[opening.wall1_id], by_id[wall0]):
         wall1 = opening.wall1_id
     elif opening.wall1_id == -1 and not second_wall:
         wall1 = -1
@@ -222,20 +247,17 @@ def attach_openings(scene: Scene) -> tuple[Scene, list[Opening]]:
 
 @dataclass
 class Room:
-    wall_ids: list[int]  # in walking order around the room
+    wall_ids: list[int]  # in walking order: wall_ids[i] runs between polygon[i] and polygon[i + 1]
     polygon: np.ndarray  # (n, 2) corners, counter-clockwise seen from above
     floor: float
     ceiling: float
 
 
-def find_rooms(walls: list[Wall], tol: float = CORNER_TOL) -> list[Room]:
-    """Closed loops of walls whose ends meet: one per room. Open chains are no room."""
-    if not walls:
-        return []
-    ends = np.array([[w.a[0], w.a[1]] for w in walls] + [[w.b[0], w.b[1]] for w in walls], float)
-    n = len(walls)
-    # Cluster endpoints into corners (union-find over close pairs).
-    parent = list(range(2 * n))
+def _corner_labels(points: np.ndarray, tol: float) -> np.ndarray:
+    """One label per point; points closer than `tol` (also through a chain of such
+    neighbours) share a label. A grid of `tol`-sized cells keeps this linear: only
+    points in neighbouring cells are compared."""
+    parent = list(range(len(points)))
 
     def root(i: int) -> int:
         while parent[i] != i:
@@ -243,53 +265,75 @@ def find_rooms(walls: list[Wall], tol: float = CORNER_TOL) -> list[Room]:
             i = parent[i]
         return i
 
-    order = np.argsort(ends[:, 0])
-    for k, i in enumerate(order):  # sweep along x so that this stays near-linear
-        for j in order[k + 1:]:
-            if ends[j, 0] - ends[i, 0] > tol:
-                break
-            if np.hypot(*(ends[i] - ends[j])) <= tol:
-                parent[root(i)] = root(j)
-    corner = [root(i) for i in range(2 * n)]
-    members_of: dict[int, list[int]] = {}
+    cells: dict[tuple[int, int], list[int]] = {}
+    keys = np.floor(points / tol).astype(np.int64) if tol > 0 else np.zeros((len(points), 2), np.int64)
+    for i, (cx, cy) in enumerate(keys.tolist()):
+        cells.setdefault((cx, cy), []).append(i)
+    xy = points.tolist()
+    for (cx, cy), members in cells.items():
+        near = [j for dx in (-1, 0, 1) for dy in (-1, 0, 1) for j in cells.get((cx + dx, cy + dy), ())]
+        for i in members:
+            for j in near:
+                if j > i and math.hypot(xy[i][0] - xy[j][0], xy[i][1] - xy[j][1]) <= tol:
+                    parent[root(i)] = root(j)
+    return np.array([root(i) for i in range(len(points))])
+
+
+def find_rooms(walls: list[Wall], tol: float = CORNER_TOL) -> list[Room]:
+    """Closed loops of walls whose ends meet: one per room. Open chains are no room.
+
+    A corner is where exactly two walls end; a corner where three or more meet (a T)
+    ends the loops through it. Walls may be written in either direction (a→b or b→a)."""
+    n = len(walls)
+    if n == 0:
+        return []
+    ends = np.array([[w.a[0], w.a[1]] for w in walls] + [[w.b[0], w.b[1]] for w in walls], float)
+    corner = _corner_labels(ends, tol).tolist()  # corner[k]: wall k's a-end; corner[k + n]: its b-end
+    sums: dict[int, list[float]] = {}  # a corner's place is the mean of the ends it joins
     for i, c in enumerate(corner):
-        members_of.setdefault(c, []).append(i)
-    corner_xy = {c: ends[idx].mean(axis=0) for c, idx in members_of.items()}
+        acc = sums.setdefault(c, [0.0, 0.0, 0])
+        acc[0] += ends[i, 0]
+        acc[1] += ends[i, 1]
+        acc[2] += 1
+    corner_xy = {c: np.array([x / k, y / k]) for c, (x, y, k) in sums.items()}
     edges_at: dict[int, list[int]] = {}
     for k in range(n):
         if corner[k] == corner[k + n]:
-            continue  # a zero-length wall joins nothing
+            continue  # a zero-length (or shorter than tol) wall joins nothing
         edges_at.setdefault(corner[k], []).append(k)
         edges_at.setdefault(corner[k + n], []).append(k)
+
+    def other_end(k: int, node: int) -> int:
+        return corner[k + n] if corner[k] == node else corner[k]
 
     rooms: list[Room] = []
     used: set[int] = set()
     for start in range(n):
         if start in used or corner[start] == corner[start + n]:
             continue
-        # Walk from the wall's b-end until we are back at its a-end, or fail.
-        loop, node, wall, ok = [start], corner[start + n], start, False
-        while True:
-            nxt = [e for e in edges_at.get(node, []) if e != wall]
-            if len(edges_at.get(node, [])) != 2 or not nxt:
-                break
-            wall = nxt[0]
+        # Walk from the wall's a-end through corners of exactly two walls until we are back.
+        loop, node, wall, closed = [start], corner[start + n], start, False
+        while len(edges_at[node]) == 2:
+            wall = edges_at[node][0] if edges_at[node][1] == wall else edges_at[node][1]
             if wall == start:
-                ok = True
+                closed = True
                 break
             loop.append(wall)
-            node = corner[wall + n] if corner[wall] == node else corner[wall]
+            node = other_end(wall, node)
         used.update(loop)
-        if not ok or len(loop) < 3:
+        if not closed or len(loop) < 3:
             continue
         points, node = [], corner[start]
         for k in loop:  # the corner where each wall of the walk begins
             points.append(corner_xy[node])
-            node = corner[k + n] if corner[k] == node else corner[k]
+            node = other_end(k, node)
         polygon = np.array(points)
-        if _signed_area(polygon) < 0:
-            polygon = polygon[::-1]
-            loop = [loop[0], *loop[:0:-1]]
+        area = _signed_area(polygon)
+        if abs(area) < tol * tol:
+            continue  # walls that go out and come back enclose nothing
+        if area < 0:  # walk it the other way round: counter-clockwise, same pairing of walls and corners
+            polygon = np.roll(polygon[::-1], 1, axis=0)
+            loop = loop[::-1]
         members = [walls[k] for k in loop]
         rooms.append(Room(wall_ids=[w.id for w in members], polygon=polygon,
                           floor=min(wall_base(w) for w in members),
@@ -303,31 +347,22 @@ def _signed_area(polygon: np.ndarray) -> float:
 
 
 def interior_sides(walls: list[Wall], rooms: list[Room]) -> dict[int, int]:
-    """For each wall of a room: +1 if its room lies to the left of a→b, -1 if to the right."""
+    """For each wall of a room: +1 if its room lies to the left of a→b, -1 if to the right.
+
+    A room's polygon is counter-clockwise, so its inside is left of the walking
+    direction; a wall written along the walk has its room on the left. This reads the
+    side from the loop itself, never from a probe point that a wall whose ends sit a
+    few centimetres off their corners could put on the wrong side."""
     by_id = {w.id: w for w in walls}
     sides: dict[int, int] = {}
     for room in rooms:
-        centre_test = _PointInPolygon(room.polygon)
-        for wid in room.wall_ids:
+        count = len(room.wall_ids)
+        for i, wid in enumerate(room.wall_ids):
             w = by_id[wid]
-            u, length = wall_vector(w)
-            mid = np.array([(w.a[0] + w.b[0]) / 2, (w.a[1] + w.b[1]) / 2])
-            probe = mid + np.array([-u[1], u[0]]) * min(0.01, length / 4)
-            sides[wid] = 1 if centre_test(probe) else -1
+            walk = room.polygon[(i + 1) % count] - room.polygon[i]
+            along = (w.b[0] - w.a[0]) * walk[0] + (w.b[1] - w.a[1]) * walk[1]
+            sides[wid] = 1 if along > 0 else -1
     return sides
-
-
-class _PointInPolygon:
-    def __init__(self, polygon: np.ndarray):
-        self.p = polygon
-
-    def __call__(self, q) -> bool:
-        x, y = self.p[:, 0], self.p[:, 1]
-        x2, y2 = np.roll(x, -1), np.roll(y, -1)
-        crosses = (y > q[1]) != (y2 > q[1])
-        with np.errstate(divide="ignore", invalid="ignore"):
-            xs = x + (q[1] - y) * (x2 - x) / (y2 - y)
-        return bool(np.count_nonzero(crosses & (q[0] < xs)) % 2)
 
 
 # ---------------------------------------------------------------------------------
@@ -353,24 +388,37 @@ def wall_extents(walls: list[Wall], thickness: float) -> dict[int, tuple[float, 
     rooms = find_rooms(walls)
     sides = interior_sides(walls, rooms)
     extents: dict[int, tuple[float, float]] = {}
+    inner = [w for w in walls if w.id in sides]
     for w in walls:
-        side = sides.get(w.id)
-        if side is None:
+        if w.id not in sides:
             extents[w.id] = (-thickness / 2, thickness / 2)
-            continue
-        depth = thickness
-        u, length = wall_vector(w)
-        for other in walls:
-            if other.id == w.id or other.id not in sides or not are_parallel(w, other):
-                continue
-            sa, da = offset_on_wall(other.a, w)
-            sb, db = offset_on_wall(other.b, w)
-            gap = -side * (da + db) / 2  # positive when `other` lies outside this room
-            overlap = min(max(sa, sb), length) - max(min(sa, sb), 0.0)
-            if 0 < gap < 2 * thickness and overlap > 0:
-                depth = min(depth, gap / 2 - 0.001)
-        depth = max(depth, 0.001)
-        extents[w.id] = (0.0, depth) if side < 0 else (-depth, 0.0)
+    if not inner:
+        return extents
+    # Every pair of room walls at once, in numpy, a block of rows at a time (a Python
+    # loop over pairs takes seconds for a thousand walls).
+    a = np.array([w.a[:2] for w in inner], float)
+    b = np.array([w.b[:2] for w in inner], float)
+    length = np.hypot(*(b - a).T)
+    u = (b - a) / np.maximum(length, 1e-12)[:, None]
+    side = np.array([sides[w.id] for w in inner], float)
+    depth = np.full(len(inner), float(thickness))
+    block = max(1, 1_000_000 // len(inner))
+    for i0 in range(0, len(inner), block):
+        rows = slice(i0, i0 + block)
+        ui, ai = u[rows, None, :], a[rows, None, :]
+        pa, pb = a[None] - ai, b[None] - ai  # others' ends, relative to this wall's a
+        sa, sb = (pa * ui).sum(-1), (pb * ui).sum(-1)
+        da = ui[..., 0] * pa[..., 1] - ui[..., 1] * pa[..., 0]
+        db = ui[..., 0] * pb[..., 1] - ui[..., 1] * pb[..., 0]
+        parallel = np.abs(ui[..., 0] * u[None, :, 1] - ui[..., 1] * u[None, :, 0]) <= math.sin(PARALLEL_TOL)
+        gap = -side[rows, None] * (da + db) / 2  # positive when the other wall lies outside this room
+        overlap = np.minimum(np.maximum(sa, sb), length[rows, None]) - np.maximum(np.minimum(sa, sb), 0.0)
+        close = parallel & (gap > 0) & (gap < 2 * thickness) & (overlap > 0)
+        close[np.arange(close.shape[0]), np.arange(i0, i0 + close.shape[0])] = False  # not itself
+        shared = np.where(close, gap / 2 - 0.001, np.inf).min(axis=1)
+        depth[rows] = np.minimum(depth[rows], shared)
+    for w, d, sd in zip(inner, np.maximum(depth, 0.001).tolist(), side.tolist()):
+        extents[w.id] = (0.0, d) if sd < 0 else (-d, 0.0)
     return extents
 
 
@@ -407,7 +455,8 @@ def cutter_solid(opening: Opening, walls: dict[int, Wall], extents: dict[int, tu
 
 
 def opening_yaw(opening: Opening, walls: dict[int, Wall]) -> float:
-    wall = walls.get(opening.wall0_id)
+    """The yaw of the opening's frame: its first existing wall's (0 without one)."""
+    wall = opening_wall(opening, walls)
     return wall_yaw(wall) if wall is not None else 0.0
 
 
@@ -432,7 +481,12 @@ def yaw_translation(yaw: float, translation=(0.0, 0.0, 0.0)) -> np.ndarray:
 def transform_scene(scene: Scene, matrix: np.ndarray) -> Scene:
     """Apply a rigid 4×4 transform (rotation about z + translation; z stays up)."""
     m = np.asarray(matrix, float)
+    if m.shape != (4, 4):
+        raise ValueError(f"a scene transform is a 4×4 matrix, got shape {m.shape}")
     yaw = math.atan2(m[1, 0], m[0, 0])
+    # Walls stand upright and boxes turn only about z: any other matrix would bend them.
+    if not np.allclose(m[:3, :3], yaw_translation(yaw)[:3, :3], atol=1e-6) or not np.allclose(m[3], [0, 0, 0, 1]):
+        raise ValueError("a scene transform may only rotate about z and translate")
 
     def move(p):
         q = m[:3, :3] @ np.asarray(p, float) + m[:3, 3]

@@ -18,6 +18,7 @@ shortest round-tripping repr, so every float survives a round trip bit for bit.
 from __future__ import annotations
 
 import math
+import re
 from dataclasses import dataclass, field
 from typing import Iterable, Union
 
@@ -165,6 +166,15 @@ SCHEMA["make_window"] = SCHEMA["make_door"]
 _OPTIONAL_DEFAULTS = {("make_wall", "thickness"): 0.0}
 # Sizes that must be strictly positive.
 _POSITIVE = {"height", "width", "scale_x", "scale_y", "scale_z"}
+# Values that may be zero but not negative.
+_NON_NEGATIVE = {"id", "thickness"}
+# Shorter than this (in the plane) a wall has no direction and builds no slab.
+MIN_WALL_LENGTH = 1e-6  # m
+
+
+def _shown(text: str, limit: int = 40) -> str:
+    """A value as an error message quotes it: an absurdly long one is cut, so the message stays one short line."""
+    return text if len(text) <= limit else text[:limit] + f"… ({len(text)} characters)"
 
 
 def _read_value(kind: str, key: str, text: str):
@@ -174,25 +184,64 @@ def _read_value(kind: str, key: str, text: str):
         return text
     if kind == _INT:
         try:
-            return int(text)
+            value = int(text)
         except ValueError:
             # Some writers put ids as 3.0; accept an exact integer in float form.
             try:
-                value = float(text)
+                number = float(text)
             except ValueError:
-                raise ValueError(f"'{key}' must be an integer, got '{text}'") from None
-            if not value.is_integer():
-                raise ValueError(f"'{key}' must be an integer, got '{text}'")
-            return int(value)
+                raise ValueError(f"'{key}' must be an integer, got '{_shown(text)}'") from None
+            if not number.is_integer():
+                raise ValueError(f"'{key}' must be an integer, got '{_shown(text)}'")
+            value = int(number)
+        if key in _NON_NEGATIVE and value < 0:
+            raise ValueError(f"'{key}' must not be negative, got {value}")
+        return value
     try:
         value = float(text)
     except ValueError:
-        raise ValueError(f"'{key}' must be a number, got '{text}'") from None
+        raise ValueError(f"'{key}' must be a number, got '{_shown(text)}'") from None
     if not math.isfinite(value):
-        raise ValueError(f"'{key}' must be finite, got '{text}'")
+        raise ValueError(f"'{key}' must be finite, got '{_shown(text)}'")
     if key in _POSITIVE and value <= 0:
-        raise ValueError(f"'{key}' must be positive, got {text}")
+        raise ValueError(f"'{key}' must be positive, got {_shown(text)}")
+    if key in _NON_NEGATIVE and value < 0:
+        raise ValueError(f"'{key}' must not be negative, got {_shown(text)}")
     return value
+
+
+def entity_problem(entity: Entity) -> str | None:
+    """What is wrong with one entity on its own (None when nothing): the checks that
+    `parse_line` makes on text, for entities made in code (read back from Blender, say)."""
+    if isinstance(entity, Wall):
+        numbers = {"a_x": entity.a[0], "a_y": entity.a[1], "a_z": entity.a[2], "b_x": entity.b[0],
+                   "b_y": entity.b[1], "b_z": entity.b[2], "height": entity.height, "thickness": entity.thickness}
+    elif isinstance(entity, BBox):
+        numbers = {"position_x": entity.position[0], "position_y": entity.position[1],
+                   "position_z": entity.position[2], "angle_z": entity.angle_z,
+                   "scale_x": entity.scale[0], "scale_y": entity.scale[1], "scale_z": entity.scale[2]}
+    else:
+        numbers = {"position_x": entity.position[0], "position_y": entity.position[1],
+                   "position_z": entity.position[2], "width": entity.width, "height": entity.height}
+    if entity.id < 0:
+        return f"'id' must not be negative, got {entity.id}"
+    for key, value in numbers.items():
+        if not math.isfinite(value):
+            return f"'{key}' must be finite, got {value}"
+        if key in _POSITIVE and value <= 0:
+            return f"'{key}' must be positive, got {value}"
+        if key in _NON_NEGATIVE and value < 0:
+            return f"'{key}' must not be negative, got {value}"
+    if isinstance(entity, Wall) and _wall_length(entity) < MIN_WALL_LENGTH:
+        return _ZERO_LENGTH
+    return None
+
+
+_ZERO_LENGTH = "wall has zero length: a and b are the same point"
+
+
+def _wall_length(wall: Wall) -> float:
+    return math.hypot(wall.b[0] - wall.a[0], wall.b[1] - wall.a[1])
 
 
 def parse_line(text: str, line: int = 0) -> Entity | None:
@@ -202,17 +251,19 @@ def parse_line(text: str, line: int = 0) -> Entity | None:
         return None
     command, *fields = [part.strip() for part in stripped.split(",")]
     if command not in SCHEMA:
-        raise ValueError(f"unknown command '{command}'")
+        raise ValueError(f"unknown command '{_shown(command)}'")
+    if fields and not fields[-1]:
+        fields.pop()  # tolerate one trailing comma
     values: dict[str, str] = {}
     for item in fields:
-        if not item and fields and item is fields[-1]:
-            continue  # tolerate a trailing comma
         key, sep, value = item.partition("=")
         key, value = key.strip(), value.strip()
+        if not item:
+            raise ValueError("empty field between two commas")
         if not sep or not key:
-            raise ValueError(f"field '{item}' is not key=value")
+            raise ValueError(f"field '{_shown(item)}' is not key=value")
         if key in values:
-            raise ValueError(f"duplicate key '{key}'")
+            raise ValueError(f"duplicate key '{_shown(key)}'")
         values[key] = value
 
     known: dict[str, object] = {}
@@ -225,6 +276,14 @@ def parse_line(text: str, line: int = 0) -> Entity | None:
         known[key] = _read_value(kind, key, values.pop(key))
     extra = values  # what is left, in file order
 
+    entity = _build(command, known, extra, line)
+    # Each value passed its own check above; what is left is a wall of no length.
+    if isinstance(entity, Wall) and _wall_length(entity) < MIN_WALL_LENGTH:
+        raise ValueError(f"{command} {entity.id}: {_ZERO_LENGTH}")
+    return entity
+
+
+def _build(command: str, known: dict[str, object], extra: dict[str, str], line: int) -> Entity:
     if command == "make_wall":
         return Wall(id=known["id"], a=(known["a_x"], known["a_y"], known["a_z"]),
                     b=(known["b_x"], known["b_y"], known["b_z"]), height=known["height"],
@@ -240,6 +299,11 @@ def parse_line(text: str, line: int = 0) -> Entity | None:
                width=known["width"], height=known["height"], extra=extra, line=line)
 
 
+# Line breaks as editors count lines (str.splitlines also breaks at \x0c, \x1c, \u2028
+# and more, which would shift every line number after one of them).
+_LINE_BREAK = re.compile(r"\r\n|\r|\n")
+
+
 def parse(text: str, *, lenient: bool = False, check: bool = True) -> Scene | tuple[Scene, list[LineError]]:
     """Parse a whole script.
 
@@ -247,12 +311,14 @@ def parse(text: str, *, lenient: bool = False, check: bool = True) -> Scene | tu
     Lenient: returns (scene of the good lines, list of errors) and never raises; a
     line that fails a check against the others (an opening on a missing wall, say)
     is reported and left out.
-    `check=False` skips the checks between lines (see `validate`).
+    `check=False` skips the checks between lines (openings against their walls).
     """
     entities: list[Entity] = []
     errors: list[LineError] = []
     seen_ids: dict[int, int] = {}
-    for number, raw in enumerate(text.splitlines(), start=1):
+    if text.startswith("\ufeff"):
+        text = text[1:]  # the byte-order mark some Windows editors put first
+    for number, raw in enumerate(_LINE_BREAK.split(text), start=1):
         try:
             entity = parse_line(raw, number)
         except ValueError as exc:
@@ -267,7 +333,11 @@ def parse(text: str, *, lenient: bool = False, check: bool = True) -> Scene | tu
         entities.append(entity)
     scene = Scene.from_entities(entities)
     if check:
-        problems = validate(scene)
+        from . import geometry  # geometry builds on the entities defined here
+
+        # Each entity passed its own checks and duplicate ids were left out above;
+        # what remains is between lines: the openings against their walls.
+        problems = geometry.check_openings(scene)
         errors.extend(problems)
         bad_lines = {p.line for p in problems}
         if lenient and bad_lines:
@@ -281,10 +351,23 @@ def parse(text: str, *, lenient: bool = False, check: bool = True) -> Scene | tu
 
 
 def validate(scene: Scene) -> list[LineError]:
-    """Checks between lines: openings on walls that exist, on their wall, not overlapping."""
+    """Checks between lines: ids used once, openings on walls that exist, on their
+    wall, not overlapping; and, for entities made in code, each entity's own values
+    (text that `parse` read has passed those already)."""
     from . import geometry  # geometry builds on the entities defined here
 
-    return geometry.check_openings(scene)
+    errors: list[LineError] = []
+    first_use: dict[int, Entity] = {}
+    for entity in scene.entities:
+        problem = entity_problem(entity)
+        if problem:
+            errors.append(LineError(entity.line, f"{entity.command} {entity.id}: {problem}"))
+        if entity.id in first_use:
+            where = f" on line {first_use[entity.id].line}" if first_use[entity.id].line else ""
+            errors.append(LineError(entity.line, f"id {entity.id} is used already{where}"))
+        else:
+            first_use[entity.id] = entity
+    return errors + geometry.check_openings(scene)
 
 
 # ---------------------------------------------------------------------------------
@@ -312,13 +395,27 @@ def entity_fields(entity: Entity) -> list[tuple[str, object]]:
         known = [("id", entity.id), ("wall0_id", entity.wall0_id), ("wall1_id", entity.wall1_id),
                  ("position_x", entity.position[0]), ("position_y", entity.position[1]),
                  ("position_z", entity.position[2]), ("width", entity.width), ("height", entity.height)]
-    floats = {k for k, kind in SCHEMA[entity.command] if kind == _FLOAT}
-    known = [(k, float(v) if k in floats else v) for k, v in known]
+    kinds = dict(SCHEMA[entity.command])
+    # numpy scalars and ids held as 3.0 are written as the dataset writes them
+    known = [(k, float(v) if kinds[k] == _FLOAT else int(v) if kinds[k] == _INT else v) for k, v in known]
     return known + list(entity.extra.items())
 
 
+def _writable(key: str, value: str) -> bool:
+    """True if `key=value` reads back as itself: no comma or line break, a key without '='."""
+    text = key + value
+    return bool(key) and "=" not in key and "," not in text and not any(c in text for c in "\r\n") \
+        and key == key.strip() and value == value.strip()
+
+
 def format_line(entity: Entity) -> str:
-    return ", ".join([entity.command, *(f"{k}={_fmt(v)}" for k, v in entity_fields(entity))])
+    """One entity → one line. Raises ValueError for a field that could not be read back."""
+    fields = entity_fields(entity)
+    for key, value in fields:
+        if isinstance(value, str) and not _writable(key, value):
+            raise ValueError(f"{entity.command} {entity.id}: field {key!r}={value!r} cannot be written "
+                             "(no commas, line breaks or surrounding spaces)")
+    return ", ".join([entity.command, *(f"{k}={_fmt(v)}" for k, v in fields)])
 
 
 def format(scene: Scene | Iterable[Entity]) -> str:  # noqa: A001 - the natural name, like json's dumps
