@@ -14,29 +14,27 @@ import sys
 COMMANDS = {
     "synth": ("model_runtime.synth.cli", "generate training scenes and their simulated scans"),
     "evaluate": ("model_runtime.metrics.cli", "score predicted scripts against ground truth"),
-    "bench": ("model_runtime.bench", "print the runtime's speed and accuracy figures"),
+    "train": ("model_runtime.model.train", "train the network on scene folders or endless synthetic scenes"),
+    "predict": ("model_runtime.predict", "reconstruct scene scripts from scans"),
 }
 
 
 def main(argv: list[str] | None = None) -> int:
+    argv = sys.argv[1:] if argv is None else list(argv)
     parser = argparse.ArgumentParser(prog="python -m model_runtime", description=__doc__.splitlines()[0])
     sub = parser.add_subparsers(dest="command", required=True)
-    modules = {}
-    for name, (module_name, help_text) in COMMANDS.items():
-        p = sub.add_parser(name, help=help_text)
+    parsers = {name: sub.add_parser(name, help=help_text) for name, (_, help_text) in COMMANDS.items()}
+    # Import only the chosen command's module: `synth` should not pay for torch.
+    name = next((a for a in argv if not a.startswith("-")), None)
+    module = None
+    if name in COMMANDS:
         try:
-            modules[name] = importlib.import_module(module_name)
+            module = importlib.import_module(COMMANDS[name][0])
         except ImportError as exc:  # an area whose optional dependency is missing
-            modules[name] = exc
-            continue
-        modules[name].add_arguments(p)
-    args, rest = parser.parse_known_args(argv)
-    module = modules[args.command]
-    if isinstance(module, Exception):
-        print(f"error: '{args.command}' is unavailable: {module}", file=sys.stderr)
-        return 2
-    if rest:
-        parser.error(f"unrecognized arguments: {' '.join(rest)}")
+            print(f"error: '{name}' is unavailable: {exc}", file=sys.stderr)
+            return 2
+        module.add_arguments(parsers[name])
+    args = parser.parse_args(argv)
     try:
         return int(module.run(args) or 0)
     except (OSError, ValueError) as exc:  # a user's bad file or value: one line, no traceback
