@@ -1,9 +1,256 @@
-"""(to be written)"""
+"""Headless use: `blender -c scenescript build room.txt -o room.glb`.
+
+The same handler serves `python -m scenescript_addon build …` (the bpy module), so
+both take the same arguments and give the same exit codes:
+0 success; 1 the user's input or output is wrong (one line on stderr says why);
+2 bad command-line usage; 3 an internal error (a bug: one line too, no traceback).
+"""
+
+from __future__ import annotations
+
+import argparse
+import math
+import sys
+from pathlib import Path
+
+import bpy
+from mathutils import Vector
+
+from model_runtime import language
+
+from . import build, export
+
+COMMAND_ID = "scenescript"
+PREVIEW_SIZE = (800, 600)
+MAX_SCRIPT_BYTES = 64 * 2**20  # far beyond any room (the Build operator's limit too)
+
+_cli_handle = None
+
+
+class UserError(Exception):
+    """Something the user can fix; the message is the one line they see."""
+
+
+class _Parser(argparse.ArgumentParser):
+    """argparse, but a usage error is one line (and an exit code we return, not raise)."""
+
+    def error(self, message):
+        raise _UsageError(f"{self.prog}: {message} (see --help)")
+
+
+class _UsageError(Exception):
+    pass
+
+
+def build_parser() -> argparse.ArgumentParser:
+    parser = _Parser(prog=COMMAND_ID, description="SceneScript rooms without the user interface.")
+    commands = parser.add_subparsers(dest="command", metavar="COMMAND", parser_class=_Parser)
+    commands.required = True
+    build_command = commands.add_parser(
+        "build", help="build a scene script into a room and write it out",
+        description="Build SCRIPT into a room and write it to OUT; the type follows OUT's extension "
+                    f"({', '.join(_output_extensions())}). The script (.txt) and its entities (.json) "
+                    "are written beside it.")
+    build_command.add_argument("script", metavar="SCRIPT", help="the scene script (.txt)")
+    build_command.add_argument("-o", "--output", metavar="OUT", required=True, help="the file to write")
+    build_command.add_argument("--thickness", type=float, default=0.10, metavar="T",
+                       help="wall thickness in metres (default: 0.10)")
+    build_command.add_argument("--ceiling", action="store_true", help="give each room a ceiling too")
+    build_command.add_argument("--preview", metavar="PNG", help="also render a picture of the room (Workbench)")
+    build_command.add_argument("--skip-bad-lines", action="store_true",
+                       help="leave out bad lines (reported on stderr) instead of failing")
+    return parser
+
+
+def _output_extensions():
+    return list(export.FORMAT_OF_EXTENSION)
+
+
+def main(argv: list[str]) -> int:
+    """The command's handler: parse `argv`, run, return the exit code (never raises)."""
+    try:
+        args = build_parser().parse_args(list(argv))
+    except _UsageError as exc:
+        print(exc, file=sys.stderr)
+        return 2
+    except SystemExit as exc:  # --help: argparse has printed it
+        return exc.code if isinstance(exc.code, int) else 0
+    try:
+        if args.command == "build":
+            run_build(args)
+    except UserError as exc:
+        print(f"{COMMAND_ID}: {exc}", file=sys.stderr)
+        return 1
+    except Exception as exc:  # noqa: BLE001 - a bug must still be one line, not a traceback
+        print(f"{COMMAND_ID}: internal error: {type(exc).__name__}: {exc}".splitlines()[0], file=sys.stderr)
+        return 3
+    return 0
+
+
+# ---------------------------------------------------------------------------------
+# build
+
+
+def read_script(path: Path, *, lenient: bool) -> language.Scene:
+    try:
+        if path.is_file() and path.stat().st_size > MAX_SCRIPT_BYTES:
+            raise UserError(f"{path}: {path.stat().st_size // 2**20} MiB is too large for a scene script")
+        text = path.read_text(encoding="utf-8")
+    except FileNotFoundError:
+        raise UserError(f"{path}: no such file") from None
+    except IsADirectoryError:
+        raise UserError(f"{path}: is a folder, not a script") from None
+    except UnicodeDecodeError:
+        raise UserError(f"{path}: not a text file (not UTF-8)") from None
+    except OSError as exc:
+        raise UserError(f"{path}: {exc.strerror or exc}") from None
+    if lenient:
+        scene, errors = language.parse(text, lenient=True)
+        for error in errors:
+            print(f"{COMMAND_ID}: {path.name}: skipped {error}", file=sys.stderr)
+    else:
+        try:
+            scene = language.parse(text)
+        except language.ScriptError as exc:
+            raise UserError(f"{path.name}: {exc}") from None
+    if len(scene) == 0:
+        raise UserError(f"{path.name}: the script has no entities")
+    return scene
+
+
+def check_output(path: Path, what: str, allowed: list[str]) -> Path:
+    path = path.expanduser().resolve()
+    if path.suffix.lower() not in allowed:
+        shown = f"file type '{path.suffix}'" if path.suffix else "a file name without an extension"
+        raise UserError(f"{what} {path.name}: cannot write {shown}, use one of {', '.join(allowed)}")
+    try:
+        export.check_writable(path)
+    except ValueError as exc:
+        raise UserError(str(exc)) from None
+    return path
+
+
+def run_build(args) -> None:
+    script = Path(args.script).expanduser()
+    output = check_output(Path(args.output), "output", _output_extensions())
+    preview = check_output(Path(args.preview), "preview", [".png"]) if args.preview else None
+    if not (math.isfinite(args.thickness) and 0.005 <= args.thickness <= 1.0):
+        raise UserError(f"--thickness must be between 0.005 and 1 m, got {args.thickness}")
+    scene = read_script(script, lenient=args.skip_bad_lines)
+    script_text = language.format(scene)
+    # The script goes beside the output as <stem>.txt: never let that replace the
+    # user's own file with something else (a lenient parse drops lines, say).
+    beside = output.with_name(output.stem + ".txt")
+    if beside == script.resolve() and script.read_text(encoding="utf-8") != script_text:
+        raise UserError(f"writing {output.name} would overwrite {script.name} with a different script: "
+                        "choose another output name")
+
+    # Start from an empty file: `blender -c` opens the startup file (cube, camera, light).
+    bpy.ops.wm.read_homefile(use_empty=True)
+    context = bpy.context
+    name = script.stem or "Room"
+    text = bpy.data.texts.new(f"{name}.txt")
+    text.from_string(script_text)
+    _set_scene_settings(context.scene, text=text, thickness=args.thickness, ceiling=args.ceiling)
+    try:
+        collection = build.build_room(context, scene, name=name, thickness=args.thickness,
+                                      ceiling=args.ceiling, text_name=text.name)
+    except (ValueError, RuntimeError) as exc:
+        raise UserError(f"{script.name}: cannot build the room: {exc}") from None
+    try:
+        written = export.export_room(context, collection, output, script_text=script_text)
+    except (ValueError, RuntimeError, OSError) as exc:
+        raise UserError(str(exc)) from None
+    if preview is not None:
+        render_preview(context, collection, preview)
+        written.append(str(preview))
+    for path in written:
+        print(path)
+
+
+def _set_scene_settings(scene, *, text, thickness: float, ceiling: bool) -> None:
+    """Record the build's settings on the scene, so that a saved .blend rebuilds the same way."""
+    settings = scene.scenescript
+    settings.text, settings.thickness, settings.ceiling = text, thickness, ceiling
+
+
+# ---------------------------------------------------------------------------------
+# --preview
+
+
+def room_bounds(objects) -> tuple[tuple[float, ...], tuple[float, ...]]:
+    """World-space (min, max) corners of the objects' bounding boxes."""
+    corners = [obj.matrix_world @ Vector(c) for obj in objects for c in obj.bound_box]
+    lo = tuple(min(c[i] for c in corners) for i in range(3))
+    hi = tuple(max(c[i] for c in corners) for i in range(3))
+    return lo, hi
+
+
+def place_camera(camera_obj, lo, hi, aspect: float) -> None:
+    """A 3/4 view from above (from the south-west, 45° down) that fits the bounds."""
+    centre = Vector([(a + b) / 2 for a, b in zip(lo, hi)])
+    radius = max((Vector(hi) - Vector(lo)).length / 2, 0.5)
+    data = camera_obj.data
+    data.lens, data.sensor_width, data.sensor_fit = 35.0, 36.0, "AUTO"
+    half_fov = math.atan(data.sensor_width / 2 / data.lens)  # along the longer side
+    if aspect > 1:  # the shorter, vertical side limits the fit
+        half_fov = math.atan(math.tan(half_fov) / aspect)
+    distance = radius / math.sin(half_fov) * 1.02
+    direction = Vector((-1.0, -1.0, 1.4)).normalized()
+    camera_obj.location = centre + direction * distance
+    camera_obj.rotation_euler = (-direction).to_track_quat("-Z", "Y").to_euler()
+    data.clip_start, data.clip_end = 0.05, distance + 4 * radius
+
+
+def render_preview(context, collection, path: Path) -> None:
+    """Render the room with Workbench to a PNG (ceilings hidden so the rooms show)."""
+    scene = context.scene
+    objects = [o for o in export.exported_objects(collection) if o.type == "MESH"]
+    if not objects:
+        raise UserError("nothing to render in the preview")
+    camera = bpy.data.objects.new("SceneScript Preview Camera", bpy.data.cameras.new("SceneScript Preview Camera"))
+    scene.collection.objects.link(camera)
+    width, height = PREVIEW_SIZE
+    place_camera(camera, *room_bounds(objects), aspect=width / height)
+
+    ceilings = [o for o in objects if o.scenescript.kind == "CEILING" and not o.hide_render]
+    render = scene.render
+    saved = (scene.camera, render.engine, render.filepath)
+    try:
+        for obj in ceilings:
+            obj.hide_render = True
+        scene.camera = camera
+        render.engine = "BLENDER_WORKBENCH"
+        render.resolution_x, render.resolution_y, render.resolution_percentage = width, height, 100
+        render.image_settings.file_format = "PNG"
+        render.filepath = str(path)
+        shading = scene.display.shading
+        shading.light, shading.color_type = "STUDIO", "MATERIAL"
+        shading.show_cavity = True
+        bpy.ops.render.render(write_still=True)
+    except RuntimeError as exc:
+        raise UserError(f"cannot render the preview: {str(exc).strip().splitlines()[-1]}") from None
+    finally:
+        for obj in ceilings:
+            obj.hide_render = False
+        scene.camera, render.engine, render.filepath = saved
+        camera_data = camera.data
+        bpy.data.objects.remove(camera)
+        bpy.data.cameras.remove(camera_data)
+    if not path.is_file():
+        raise UserError(f"the preview renderer wrote no {path}")
+
+
+# ---------------------------------------------------------------------------------
 
 
 def register():
-    pass
+    global _cli_handle
+    _cli_handle = bpy.utils.register_cli_command(COMMAND_ID, main)
 
 
 def unregister():
-    pass
+    global _cli_handle
+    if _cli_handle is not None:
+        bpy.utils.unregister_cli_command(_cli_handle)
+        _cli_handle = None

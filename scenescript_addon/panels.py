@@ -1,9 +1,133 @@
-"""(to be written)"""
+"""The "SceneScript" tab of the 3D viewport's sidebar (N): scan → script → room → export."""
+
+from __future__ import annotations
+
+import bpy
+from bpy.types import Panel
+
+from . import build
+from .operators import find_room
+
+
+class _SceneScriptPanel:
+    bl_space_type = "VIEW_3D"
+    bl_region_type = "UI"
+    bl_category = "SceneScript"
+
+
+class SCENESCRIPT_PT_main(_SceneScriptPanel, Panel):
+    bl_idname = "SCENESCRIPT_PT_main"
+    bl_label = "SceneScript"
+
+    def draw(self, context):
+        room = find_room(context)
+        self.layout.label(text=f"Room: {room.name}" if room else "No room built yet", icon="HOME")
+
+
+class SCENESCRIPT_PT_pointcloud(_SceneScriptPanel, Panel):
+    bl_idname = "SCENESCRIPT_PT_pointcloud"
+    bl_label = "Point Cloud"
+    bl_parent_id = "SCENESCRIPT_PT_main"
+
+    def draw(self, context):
+        layout, settings = self.layout, context.scene.scenescript
+        layout.operator("scenescript.import_pointcloud", icon="IMPORT")
+        layout.prop(settings, "point_cloud")
+        layout.prop(settings, "point_size")
+
+
+class SCENESCRIPT_PT_script(_SceneScriptPanel, Panel):
+    bl_idname = "SCENESCRIPT_PT_script"
+    bl_label = "Script"
+    bl_parent_id = "SCENESCRIPT_PT_main"
+
+    def draw(self, context):
+        layout, settings = self.layout, context.scene.scenescript
+        layout.template_ID(settings, "text", new="scenescript.new_script")
+        row = layout.row(align=True)
+        row.operator("scenescript.load_script", icon="FILE_FOLDER", text="Load…")
+        row.operator("scenescript.save_script", icon="FILE_TICK", text="Save…")
+        if settings.text is not None:
+            layout.label(text="Edit it in a Text Editor area", icon="TEXT")
+
+
+class SCENESCRIPT_PT_room(_SceneScriptPanel, Panel):
+    bl_idname = "SCENESCRIPT_PT_room"
+    bl_label = "Room"
+    bl_parent_id = "SCENESCRIPT_PT_main"
+
+    def draw(self, context):
+        layout, settings = self.layout, context.scene.scenescript
+        col = layout.column(align=True)
+        col.prop(settings, "thickness")
+        col.prop(settings, "ceiling")
+        col.prop(settings, "solver")
+        col.prop(settings, "skip_bad_lines")
+        built = find_room(context) is not None
+        layout.operator("scenescript.build_room", text="Rebuild Room" if built else "Build Room",
+                        icon="FILE_REFRESH" if built else "MOD_BUILD")
+        layout.operator("scenescript.update_script", icon="TEXT")
+
+
+class SCENESCRIPT_PT_selected(_SceneScriptPanel, Panel):
+    bl_idname = "SCENESCRIPT_PT_selected"
+    bl_label = "Selected"
+    bl_parent_id = "SCENESCRIPT_PT_main"
+
+    @classmethod
+    def poll(cls, context):
+        obj = context.active_object
+        return obj is not None and obj.scenescript.kind != "NONE"
+
+    def draw(self, context):
+        layout = self.layout
+        obj = context.active_object
+        p = obj.scenescript
+        kind = p.kind
+        layout.label(text=f"{kind.title()} {p.entity_id}" if kind != "BBOX" else f"Box {p.entity_id}")
+        col = layout.column()
+        if kind == "WALL":
+            col.prop(p, "a")
+            col.prop(p, "b")
+            col.prop(p, "height")
+        elif kind in ("DOOR", "WINDOW"):
+            col.prop(p, "wall0_id")
+            col.prop(p, "wall1_id")
+            col.prop(p, "position")
+            col.prop(p, "width")
+            col.prop(p, "height")
+        elif kind == "BBOX":
+            col.prop(p, "class_name")
+            col.prop(p, "position")
+            col.prop(p, "angle_z")
+            col.prop(p, "scale")
+        else:
+            layout.label(text="Made from the walls of its room; edit those")
+        if build.room_collection(obj) is not None and kind in ("WALL", "DOOR", "WINDOW", "BBOX"):
+            layout.label(text="Edits rebuild at once; moves are read back", icon="INFO")
+
+
+class SCENESCRIPT_PT_export(_SceneScriptPanel, Panel):
+    bl_idname = "SCENESCRIPT_PT_export"
+    bl_label = "Export"
+    bl_parent_id = "SCENESCRIPT_PT_main"
+
+    def draw(self, context):
+        if hasattr(bpy.types, "SCENESCRIPT_OT_export_room"):
+            self.layout.operator("scenescript.export_room", icon="EXPORT")
+        else:
+            self.layout.label(text="Export is not available")
+
+
+_CLASSES = (SCENESCRIPT_PT_main, SCENESCRIPT_PT_pointcloud, SCENESCRIPT_PT_script, SCENESCRIPT_PT_room,
+            SCENESCRIPT_PT_selected, SCENESCRIPT_PT_export)
 
 
 def register():
-    pass
+    for cls in _CLASSES:
+        bpy.utils.register_class(cls)
 
 
 def unregister():
-    pass
+    for cls in reversed(_CLASSES):
+        bpy.utils.unregister_class(cls)

@@ -1,0 +1,411 @@
+"""Entities → Blender objects: one collection per script, one object per entity.
+
+Geometry (slabs, cutters, rooms, frames) comes from `model_runtime.geometry`; this
+module only turns its arrays into meshes, objects, modifiers and materials.
+
+Each built object carries its parameters in `obj.scenescript` (see properties.py) and
+the matrix it was placed with (`placed_matrix`), so that readback.py can tell a
+viewport move from an untouched object. `rebuild_object` is what the parameters'
+update callbacks call: it rebuilds one object (and what hangs on it) in place.
+"""
+
+from __future__ import annotations
+
+import contextlib
+from pathlib import Path
+
+import bpy
+import numpy as np
+from mathutils import Matrix, Vector
+
+from model_runtime import geometry, language
+
+from . import preferences, readback
+
+CUT_PREFIX = "SceneScript cut "
+
+# Plain, distinct defaults: (name, base colour).
+MATERIALS = {
+    "wall": ("SceneScript Wall", (0.82, 0.80, 0.76, 1.0)),
+    "floor": ("SceneScript Floor", (0.45, 0.33, 0.22, 1.0)),
+    "frame": ("SceneScript Frame", (0.20, 0.35, 0.60, 1.0)),
+    "furniture": ("SceneScript Furniture", (0.75, 0.45, 0.20, 1.0)),
+}
+
+# ---------------------------------------------------------------------------------
+# Guard: writing parameters from code must not fire the rebuild callbacks.
+
+_suspended = 0
+
+
+@contextlib.contextmanager
+def updates_suspended():
+    global _suspended
+    _suspended += 1
+    try:
+        yield
+    finally:
+        _suspended -= 1
+
+
+def updates_are_suspended() -> bool:
+    return _suspended > 0
+
+
+# ---------------------------------------------------------------------------------
+# Small helpers
+
+
+class _Created:
+    """Everything a build makes, so that a failed build can remove it all again."""
+
+    def __init__(self):
+        self.ids: list = []
+
+    def add(self, datablock):
+        self.ids.append(datablock)
+        return datablock
+
+    def remove_all(self):
+        alive = [d for d in self.ids if _is_alive(d)]
+        if alive:
+            bpy.data.batch_remove(alive)
+
+
+def _is_alive(datablock) -> bool:
+    try:
+        datablock.name  # noqa: B018 - raises ReferenceError once removed
+    except ReferenceError:
+        return False
+    return True
+
+
+def frame_matrix(origin, yaw: float) -> Matrix:
+    return Matrix.Translation(Vector(origin)) @ Matrix.Rotation(yaw, 4, "Z")
+
+
+def _store_matrix(obj, matrix: Matrix):
+    obj.scenescript.placed_matrix = [v for row in matrix for v in row]
+
+
+def set_mesh(mesh, verts: np.ndarray, faces: list) -> None:
+    """Replace the mesh's geometry with `verts` (n,3) and `faces` (lists of indices)."""
+    mesh.clear_geometry()  # keeps the material slots
+    verts = np.asarray(verts, np.float32).reshape(-1, 3)
+    sizes = np.fromiter((len(f) for f in faces), np.int32, len(faces))
+    loops = np.fromiter((i for f in faces for i in f), np.int32, int(sizes.sum()))
+    mesh.vertices.add(len(verts))
+    mesh.vertices.foreach_set("co", verts.ravel())
+    mesh.loops.add(len(loops))
+    mesh.loops.foreach_set("vertex_index", loops)
+    mesh.polygons.add(len(faces))
+    mesh.polygons.foreach_set("loop_start", np.concatenate([[0], np.cumsum(sizes)[:-1]]).astype(np.int32))
+    mesh.update(calc_edges=True)
+
+
+def get_material(key: str, created: _Created | None = None):
+    name, colour = MATERIALS[key]
+    mat = bpy.data.materials.get(name)
+    if mat is None:
+        mat = bpy.data.materials.new(name)
+        if created is not None:
+            created.add(mat)
+        mat.diffuse_color = colour  # Workbench / solid view
+        if mat.node_tree is None:  # Blender < 5 makes materials without nodes
+            mat.use_nodes = True
+        bsdf = mat.node_tree.nodes.get("Principled BSDF")
+        if bsdf is not None:
+            bsdf.inputs["Base Color"].default_value = colour
+            bsdf.inputs["Roughness"].default_value = 0.8
+    return mat
+
+
+def _new_object(name: str, collection, created: _Created, materials=()):
+    mesh = created.add(bpy.data.meshes.new(name))
+    for mat in materials:
+        mesh.materials.append(mat)
+    obj = created.add(bpy.data.objects.new(name, mesh))
+    collection.objects.link(obj)
+    return obj
+
+
+def object_name(entity) -> str:
+    if isinstance(entity, language.Wall):
+        return f"Wall {entity.id}"
+    if isinstance(entity, language.Door):
+        return f"Door {entity.id}"
+    if isinstance(entity, language.Window):
+        return f"Window {entity.id}"
+    return f"Box {entity.id} {entity.cls}"
+
+
+def _wanted_name(obj) -> str:
+    p = obj.scenescript
+    if p.kind in ("FLOOR", "CEILING"):
+        return f"{p.kind.title()} {p.entity_id}"
+    return object_name(language.parse_line(p.source_line))
+
+
+def room_collection(obj):
+    """The room collection an object was built into, or None."""
+    for coll in obj.users_collection:
+        if coll.scenescript_room.is_room:
+            return coll
+    return None
+
+
+def room_objects(collection, kind: str | None = None) -> list:
+    objs = [o for o in collection.objects if o.scenescript.kind != "NONE"]
+    return [o for o in objs if kind is None or o.scenescript.kind == kind]
+
+
+# ---------------------------------------------------------------------------------
+# Writing parameters (never fires the update callbacks)
+
+
+def write_params(obj, entity, order: int | None = None, source: bool = False) -> None:
+    """Store `entity` in obj.scenescript; with `source`, it also becomes the source line."""
+    p = obj.scenescript
+    with updates_suspended():
+        p.entity_id = entity.id
+        if order is not None:
+            p.order = order
+        if isinstance(entity, language.Wall):
+            p.kind = "WALL"
+            p.a, p.b, p.height = entity.a, entity.b, entity.height
+        elif isinstance(entity, language.Opening):
+            p.kind = "DOOR" if isinstance(entity, language.Door) else "WINDOW"
+            p.wall0_id, p.wall1_id = entity.wall0_id, entity.wall1_id
+            p.position, p.width, p.height = entity.position, entity.width, entity.height
+        else:
+            p.kind = "BBOX"
+            p.class_name = entity.cls
+            p.position, p.angle_z, p.scale = entity.position, entity.angle_z, entity.scale
+        if source:
+            p.source_line = language.format_line(entity)
+
+
+# ---------------------------------------------------------------------------------
+# Placing one object: mesh, transform, parameters
+
+
+def place_wall(obj, wall: language.Wall, extent) -> None:
+    origin, yaw, _ = geometry.wall_frame(wall)
+    set_mesh(obj.data, geometry.wall_solid(wall, extent), geometry.BOX_FACES)
+    matrix = frame_matrix(origin, yaw)
+    obj.matrix_world = matrix
+    _store_matrix(obj, matrix)
+    with updates_suspended():
+        obj.scenescript.extent = extent
+
+
+def place_cutter(obj, opening, walls: dict, extents: dict, wall_objects: dict) -> None:
+    """The opening's cutter: its mesh in the opening frame, a locked child of wall0."""
+    set_mesh(obj.data, geometry.cutter_solid(opening, walls, extents), geometry.BOX_FACES)
+    matrix = frame_matrix(opening.position, geometry.opening_yaw(opening, walls))
+    parent = wall_objects.get(opening.wall0_id)
+    obj.parent = parent
+    obj.matrix_parent_inverse = Matrix.Identity(4)
+    if parent is not None:
+        # The parent's own world matrix, fresh even before the depsgraph has run.
+        obj.matrix_basis = readback.world_matrix(parent).inverted() @ matrix
+    else:
+        obj.matrix_basis = matrix
+    _store_matrix(obj, matrix)
+    obj.display_type = "WIRE"
+    obj.hide_render = True
+    obj.lock_rotation = (True, True, True)
+    obj.lock_scale = (True, True, True)
+    obj.visible_shadow = False
+
+
+def place_bbox(obj, box: language.BBox) -> None:
+    set_mesh(obj.data, geometry.bbox_solid(box), geometry.BOX_FACES)
+    matrix = frame_matrix(box.position, box.angle_z)
+    obj.matrix_world = matrix
+    _store_matrix(obj, matrix)
+
+
+def sync_booleans(collection) -> None:
+    """Give every wall exactly one Boolean DIFFERENCE per opening that pierces it."""
+    solver = collection.scenescript_room.solver
+    walls = {o.scenescript.entity_id: o for o in room_objects(collection, "WALL")}
+    wanted: dict = {w: [] for w in walls.values()}
+    for cutter in room_objects(collection, "DOOR") + room_objects(collection, "WINDOW"):
+        p = cutter.scenescript
+        for wid in {p.wall0_id, p.wall1_id}:
+            if wid >= 0 and wid in walls:
+                wanted[walls[wid]].append(cutter)
+    for wall_obj, cutters in wanted.items():
+        want = {CUT_PREFIX + str(c.scenescript.entity_id): c for c in cutters}
+        for mod in list(wall_obj.modifiers):
+            if mod.name.startswith(CUT_PREFIX) and mod.name not in want:
+                wall_obj.modifiers.remove(mod)
+        for name, cutter in sorted(want.items()):
+            mod = wall_obj.modifiers.get(name) or wall_obj.modifiers.new(name, "BOOLEAN")
+            mod.operation = "DIFFERENCE"
+            mod.operand_type = "OBJECT"
+            mod.object = cutter
+            mod.solver = solver
+            if solver == "EXACT":
+                mod.material_mode = "TRANSFER"  # the cut faces take the frame material
+            mod.show_in_editmode = False
+
+
+def _room_meshes(room: geometry.Room, ceiling: bool):
+    n = len(room.polygon)
+    floor = np.column_stack([room.polygon, np.full(n, room.floor)])
+    yield "FLOOR", floor, [list(range(n))]  # counter-clockwise: faces up
+    if ceiling:
+        top = np.column_stack([room.polygon, np.full(n, room.ceiling)])
+        yield "CEILING", top, [list(range(n))[::-1]]  # reversed: faces down
+
+
+def build_floors(collection, walls: list, created: _Created | None = None) -> None:
+    """(Re)make the floor and ceiling of every closed loop of walls."""
+    created = created or _Created()
+    old = room_objects(collection, "FLOOR") + room_objects(collection, "CEILING")
+    if old:
+        meshes = [o.data for o in old]
+        bpy.data.batch_remove(old)
+        bpy.data.batch_remove([m for m in meshes if m.users == 0])
+    ceiling = collection.scenescript_room.ceiling
+    floor_mat = get_material("floor", created)
+    wall_mat = get_material("wall", created)
+    for index, room in enumerate(geometry.find_rooms(walls)):
+        for kind, verts, faces in _room_meshes(room, ceiling):
+            name = f"{kind.title()} {index}"
+            obj = _new_object(name, collection, created, [floor_mat if kind == "FLOOR" else wall_mat])
+            set_mesh(obj.data, verts, faces)
+            with updates_suspended():
+                obj.scenescript.kind = kind
+                obj.scenescript.entity_id = index
+                obj.scenescript.order = index
+
+
+# ---------------------------------------------------------------------------------
+# The whole room
+
+
+def build_room(context, scene: language.Scene, *, name: str, thickness: float = 0.1, ceiling: bool = False,
+               solver: str = "EXACT", text_name: str = "") -> bpy.types.Collection:
+    """Build `scene` into a collection called `name`, replacing an earlier build of that name.
+
+    Everything is built into new datablocks first; the old build is removed only once
+    the new one is complete, and on any error everything new is removed again, so the
+    scene is either the new room or exactly what it was.
+    """
+    created = _Created()
+    try:
+        coll = created.add(bpy.data.collections.new(name + " (building)"))
+        room = coll.scenescript_room
+        room.is_room = True
+        room.text_name = text_name
+        room.thickness = thickness
+        room.ceiling = ceiling
+        room.solver = solver
+
+        walls = scene.wall_by_id()
+        extents = geometry.wall_extents(scene.walls, thickness)
+        wall_mat, frame_mat = get_material("wall", created), get_material("frame", created)
+        wall_objects = {}
+        for order, wall in enumerate(scene.walls):
+            obj = _new_object(object_name(wall), coll, created, [wall_mat, frame_mat])
+            write_params(obj, wall, order, source=True)
+            place_wall(obj, wall, extents[wall.id])
+            wall_objects[wall.id] = obj
+        for order, opening in enumerate(scene.openings):
+            obj = _new_object(object_name(opening), coll, created, [frame_mat])
+            write_params(obj, opening, order, source=True)
+            place_cutter(obj, opening, walls, extents, wall_objects)
+        sync_booleans(coll)
+        if not preferences.get(context).show_cutters:
+            for obj in room_objects(coll, "DOOR") + room_objects(coll, "WINDOW"):
+                obj.hide_viewport = True
+        build_floors(coll, scene.walls, created)
+        furniture = get_material("furniture", created)
+        for order, box in enumerate(scene.bboxes):
+            obj = _new_object(object_name(box), coll, created, [furniture])
+            write_params(obj, box, order, source=True)
+            place_bbox(obj, box)
+        _swap_in(context, coll, name)
+    except BaseException:
+        created.remove_all()
+        raise
+    return coll
+
+
+def _swap_in(context, coll, name: str) -> None:
+    """Remove the previous build called `name`, then give the new one its names and place."""
+    old = bpy.data.collections.get(name)
+    parents = []
+    if old is not None and old.scenescript_room.is_room:
+        parents = [c for c in bpy.data.collections if old.name in c.children]
+        for scene in bpy.data.scenes:
+            if old.name in scene.collection.children:
+                parents.append(scene.collection)
+        remove_room(old)
+    coll.name = name
+    for obj in coll.objects:  # the old objects held these names until now
+        obj.name = obj.data.name = _wanted_name(obj)
+    for parent in parents or [context.scene.collection]:
+        parent.children.link(coll)
+
+
+def remove_room(collection) -> None:
+    """Delete a built room: its objects, their meshes, the collection."""
+    objs = list(collection.all_objects)
+    meshes = {o.data for o in objs if o.type == "MESH"}
+    bpy.data.batch_remove(objs)
+    bpy.data.batch_remove([m for m in meshes if m.users == 0])
+    bpy.data.collections.remove(collection)
+
+
+def room_name_for(text) -> str:
+    """The collection name of a script's room: the Text's name without its extension."""
+    return Path(text.name).stem or text.name
+
+
+# ---------------------------------------------------------------------------------
+# Rebuilding one object after a parameter edit
+
+
+def rebuild_object(obj) -> None:
+    """Rebuild `obj` from its parameters (plus any viewport move since it was placed).
+
+    A wall also re-places the cutters that hang on it, refreshes the slabs of walls
+    whose thickness share changed, the booleans and the floors; an opening refreshes
+    its cutter and the booleans of its walls; a box its mesh.
+    """
+    coll = room_collection(obj)
+    if coll is None:
+        return
+    kind = obj.scenescript.kind
+    scene = readback.read_scene(coll)
+    walls = scene.wall_by_id()
+    by_id = {o.scenescript.entity_id: o for o in room_objects(coll) if o.scenescript.kind in
+             ("WALL", "DOOR", "WINDOW", "BBOX")}
+    entity = next((e for e in scene.entities if e.id == obj.scenescript.entity_id), None)
+    if entity is None:
+        return
+    wall_objects = {wid: by_id[wid] for wid in walls if wid in by_id}
+    extents = geometry.wall_extents(scene.walls, coll.scenescript_room.thickness)
+
+    if kind == "WALL":
+        for wall in scene.walls:
+            other = wall_objects[wall.id]
+            if other is obj or tuple(other.scenescript.extent) != tuple(np.float32(extents[wall.id])):
+                write_params(other, wall)
+                place_wall(other, wall, extents[wall.id])
+        for opening in scene.openings:  # cutters: world placement kept, parent re-placed
+            write_params(by_id[opening.id], opening)
+            place_cutter(by_id[opening.id], opening, walls, extents, wall_objects)
+        sync_booleans(coll)
+        build_floors(coll, scene.walls)
+    elif kind in ("DOOR", "WINDOW"):
+        write_params(obj, entity)
+        place_cutter(obj, entity, walls, extents, wall_objects)
+        sync_booleans(coll)
+    elif kind == "BBOX":
+        write_params(obj, entity)
+        place_bbox(obj, entity)

@@ -1,0 +1,272 @@
+"""Building a script into a room: the issue's two rooms with a door through both walls.
+
+Everything is measured on the evaluated meshes (booleans applied by the depsgraph):
+slab bounds against the parameters, rays through the openings, removed volumes,
+floors, materials; and a build that replaces its predecessor or fails cleanly.
+"""
+
+from __future__ import annotations
+
+import importlib
+import math
+
+import bmesh
+import bpy
+import numpy as np
+import pytest
+from mathutils import Vector
+from mathutils.bvhtree import BVHTree
+
+from model_runtime import geometry, language
+
+# The issue's example, closed into two rooms: wall 1 at x=3.5 and wall 5 at x=3.66
+# (the neighbour room's wall), door 1000 through both, a window in wall 0.
+ISSUE_ROOMS = """\
+make_wall, id=0, a_x=-2.0, a_y=4.0, a_z=0.0, b_x=3.5, b_y=4.0, b_z=0.0, height=2.8, thickness=0.0
+make_wall, id=1, a_x=3.5, a_y=4.0, a_z=0.0, b_x=3.5, b_y=0.1, b_z=0.0, height=2.8, thickness=0.0
+make_wall, id=2, a_x=3.5, a_y=0.1, a_z=0.0, b_x=-2.0, b_y=0.1, b_z=0.0, height=2.8, thickness=0.0
+make_wall, id=3, a_x=-2.0, a_y=0.1, a_z=0.0, b_x=-2.0, b_y=4.0, b_z=0.0, height=2.8, thickness=0.0
+make_wall, id=4, a_x=3.66, a_y=4.0, a_z=0.0, b_x=7.0, b_y=4.0, b_z=0.0, height=2.8, thickness=0.0
+make_wall, id=5, a_x=3.66, a_y=0.1, a_z=0.0, b_x=3.66, b_y=4.0, b_z=0.0, height=2.8, thickness=0.0
+make_wall, id=6, a_x=7.0, a_y=0.1, a_z=0.0, b_x=3.66, b_y=0.1, b_z=0.0, height=2.8, thickness=0.0
+make_wall, id=7, a_x=7.0, a_y=4.0, a_z=0.0, b_x=7.0, b_y=0.1, b_z=0.0, height=2.8, thickness=0.0
+make_door, id=1000, wall0_id=1, wall1_id=5, position_x=3.58, position_y=2.2, position_z=1.0, width=0.9, height=2.0
+make_window, id=2000, wall0_id=0, wall1_id=-1, position_x=1.2, position_y=4.0, position_z=1.5, width=1.4, height=1.2
+"""
+WITH_BOX = ISSUE_ROOMS + ("make_bbox, id=3000, class=sofa, position_x=0.5, position_y=2.0, position_z=0.4, "
+                          "angle_z=0.3, scale_x=1.8, scale_y=0.8, scale_z=0.8\n")
+THICKNESS = 0.1
+MM = 1e-3
+
+
+# ---------------------------------------------------------------------------------
+# Helpers the other test files share
+
+
+def module(addon, name: str):
+    return importlib.import_module(f"{addon.__name__}.{name}")
+
+
+def objects_of(coll, kind: str) -> dict:
+    return {o.scenescript.entity_id: o for o in coll.objects if o.scenescript.kind == kind}
+
+
+def evaluated_world_verts(obj) -> np.ndarray:
+    depsgraph = bpy.context.evaluated_depsgraph_get()
+    evaluated = obj.evaluated_get(depsgraph)
+    mesh = evaluated.to_mesh()
+    co = np.empty(len(mesh.vertices) * 3, np.float32)
+    mesh.vertices.foreach_get("co", co)
+    matrix = np.array(evaluated.matrix_world)
+    evaluated.to_mesh_clear()
+    co = co.reshape(-1, 3).astype(float)
+    return co @ matrix[:3, :3].T + matrix[:3, 3]
+
+
+def evaluated_volume(obj) -> float:
+    depsgraph = bpy.context.evaluated_depsgraph_get()
+    evaluated = obj.evaluated_get(depsgraph)
+    bm = bmesh.new()
+    bm.from_mesh(evaluated.to_mesh())
+    evaluated.to_mesh_clear()
+    volume = bm.calc_volume(signed=False)
+    bm.free()
+    return volume
+
+
+def base_volume(obj) -> float:
+    bm = bmesh.new()
+    bm.from_mesh(obj.data)
+    volume = bm.calc_volume(signed=False)
+    bm.free()
+    return volume
+
+
+def world_bvh(objects) -> BVHTree:
+    """A ray-casting tree over the evaluated meshes of `objects`, in world space."""
+    depsgraph = bpy.context.evaluated_depsgraph_get()
+    verts, polys = [], []
+    for obj in objects:
+        evaluated = obj.evaluated_get(depsgraph)
+        mesh = evaluated.to_mesh()
+        offset = len(verts)
+        verts += [evaluated.matrix_world @ v.co for v in mesh.vertices]
+        polys += [[offset + i for i in p.vertices] for p in mesh.polygons]
+        evaluated.to_mesh_clear()
+    return BVHTree.FromPolygons(verts, polys)
+
+
+def ray_hits(tree: BVHTree, start, direction, length: float) -> bool:
+    location, *_ = tree.ray_cast(Vector(start), Vector(direction).normalized(), length)
+    return location is not None
+
+
+def wall_normal(wall: language.Wall) -> np.ndarray:
+    u, _ = geometry.wall_vector(wall)
+    return np.array([-u[1], u[0], 0.0])
+
+
+def scene_state() -> dict:
+    """Everything a failed operation must leave as it was: collections, objects, meshes."""
+    meshes = {}
+    for mesh in bpy.data.meshes:
+        co = np.empty(len(mesh.vertices) * 3, np.float32)
+        mesh.vertices.foreach_get("co", co)
+        meshes[mesh.name] = (len(mesh.vertices), len(mesh.polygons), co.round(6).tobytes())
+    return {
+        "collections": sorted((c.name, tuple(sorted(o.name for o in c.objects))) for c in bpy.data.collections),
+        "objects": sorted((o.name, o.data.name if o.data else "", tuple(round(v, 6) for r in o.matrix_world for v in r),
+                           tuple(m.name for m in o.modifiers)) for o in bpy.data.objects),
+        "meshes": meshes,
+        "materials": sorted(m.name for m in bpy.data.materials),
+    }
+
+
+# ---------------------------------------------------------------------------------
+# Tests
+
+
+@pytest.fixture
+def room(build_room):
+    return build_room(ISSUE_ROOMS, name="issue_rooms.txt", thickness=THICKNESS)
+
+
+def test_one_object_per_entity_and_a_floor_per_room(room):
+    kinds = sorted(o.scenescript.kind for o in room.objects)
+    assert kinds.count("WALL") == 8 and kinds.count("DOOR") == 1 and kinds.count("WINDOW") == 1
+    assert kinds.count("FLOOR") == 2 and "CEILING" not in kinds
+    assert {o.name for o in room.objects} >= {f"Wall {i}" for i in range(8)} | {"Door 1000", "Window 2000"}
+
+
+def test_wall_bounds_match_parameters_within_a_millimetre(room):
+    scene = language.parse(ISSUE_ROOMS)
+    extents = geometry.wall_extents(scene.walls, THICKNESS)
+    walls = objects_of(room, "WALL")
+    for wall in scene.walls:
+        obj = walls[wall.id]
+        # In the wall's own frame: x along a→b, y across, z up.
+        origin, yaw, length = geometry.wall_frame(wall)
+        world = evaluated_world_verts(obj) - np.array(origin)
+        c, s = math.cos(yaw), math.sin(yaw)
+        local = world @ np.array([[c, -s, 0], [s, c, 0], [0, 0, 1]])
+        lo, hi = local.min(axis=0), local.max(axis=0)
+        y0, y1 = extents[wall.id]
+        np.testing.assert_allclose(lo, [-length / 2, y0, 0.0], atol=MM, err_msg=f"wall {wall.id}")
+        np.testing.assert_allclose(hi, [length / 2, y1, wall.height], atol=MM, err_msg=f"wall {wall.id}")
+    # The two walls between the rooms share the gap and do not intersect.
+    assert evaluated_world_verts(walls[1])[:, 0].max() < evaluated_world_verts(walls[5])[:, 0].min()
+
+
+def test_door_passage_is_open_through_both_walls(room):
+    walls = objects_of(room, "WALL")
+    tree = world_bvh(walls.values())
+    # Along the normal of wall 1 (+x), from inside room 1 to inside room 2.
+    start, direction = (3.0, 2.2, 1.0), (1.0, 0.0, 0.0)
+    assert not ray_hits(tree, start, direction, 1.2), "the door is closed"
+    for beside in (2.2 - 0.45 - 0.1, 2.2 + 0.45 + 0.1):
+        assert ray_hits(world_bvh([walls[1]]), (3.0, beside, 1.0), direction, 1.2)
+        assert ray_hits(world_bvh([walls[5]]), (3.0, beside, 1.0), direction, 1.2)
+    assert ray_hits(tree, (3.0, 2.2, 2.2), direction, 1.2), "the wall above the door is gone"
+
+
+def test_window_is_open_and_the_wall_around_it_closed(room):
+    tree = world_bvh([objects_of(room, "WALL")[0]])
+    down = (0.0, 1.0, 0.0)
+    assert not ray_hits(tree, (1.2, 3.5, 1.5), down, 1.0)
+    assert ray_hits(tree, (1.2, 3.5, 0.5), down, 1.0)
+    assert ray_hits(tree, (1.2 + 0.8, 3.5, 1.5), down, 1.0)
+
+
+def test_removed_volume_equals_the_opening(room):
+    scene = language.parse(ISSUE_ROOMS)
+    extents = geometry.wall_extents(scene.walls, THICKNESS)
+    walls = objects_of(room, "WALL")
+    cases = [(1, 0.9, 2.0), (5, 0.9, 2.0), (0, 1.4, 1.2)]
+    for wall_id, width, height in cases:
+        y0, y1 = extents[wall_id]
+        expected = width * height * (y1 - y0)
+        removed = base_volume(walls[wall_id]) - evaluated_volume(walls[wall_id])
+        assert removed == pytest.approx(expected, rel=0.01), f"wall {wall_id}"
+    for wall_id in (2, 3, 4, 6, 7):  # no opening: nothing removed
+        assert evaluated_volume(walls[wall_id]) == pytest.approx(base_volume(walls[wall_id]), rel=1e-6)
+
+
+def test_cutters_are_wire_unrendered_locked_children_with_booleans_on_each_wall(room):
+    walls, door = objects_of(room, "WALL"), objects_of(room, "DOOR")[1000]
+    assert door.parent is walls[1]
+    assert door.display_type == "WIRE" and door.hide_render
+    assert tuple(door.lock_rotation) == (True, True, True) and tuple(door.lock_scale) == (True, True, True)
+    for wall_id in (1, 5):
+        mod = walls[wall_id].modifiers["SceneScript cut 1000"]
+        assert (mod.type, mod.operation, mod.object, mod.solver) == ("BOOLEAN", "DIFFERENCE", door, "EXACT")
+    assert [m.name for m in walls[0].modifiers] == ["SceneScript cut 2000"]
+    assert not walls[2].modifiers
+
+
+def test_materials_walls_floors_and_cut_faces(room):
+    wall = objects_of(room, "WALL")[1]
+    depsgraph = bpy.context.evaluated_depsgraph_get()
+    mesh = wall.evaluated_get(depsgraph).data
+    used = {mesh.materials[p.material_index].name for p in mesh.polygons}
+    assert used == {"SceneScript Wall", "SceneScript Frame"}  # the passage's faces are the frame
+    floor = next(iter(objects_of(room, "FLOOR").values()))
+    assert floor.data.materials[0].name == "SceneScript Floor"
+
+
+def test_floors_follow_the_rooms_and_face_up(room):
+    floors = objects_of(room, "FLOOR")
+    areas = sorted(sum(p.area for p in f.data.polygons) for f in floors.values())
+    assert areas == pytest.approx(sorted([5.5 * 3.9, 3.34 * 3.9]), rel=1e-4)
+    for floor in floors.values():
+        assert all(p.normal.z > 0.99 for p in floor.data.polygons)
+        assert all(abs(v.co.z) < 1e-6 for v in floor.data.vertices)
+
+
+def test_ceiling_on_request_faces_down(build_room):
+    coll = build_room(ISSUE_ROOMS, name="ceiling.txt", ceiling=True)
+    ceilings = objects_of(coll, "CEILING")
+    assert len(ceilings) == 2
+    for ceiling in ceilings.values():
+        assert all(p.normal.z < -0.99 for p in ceiling.data.polygons)
+        assert all(abs(v.co.z - 2.8) < 1e-6 for v in ceiling.data.vertices)
+
+
+def test_bbox_is_a_box_of_its_size(build_room):
+    coll = build_room(WITH_BOX, name="box.txt")
+    box = objects_of(coll, "BBOX")[3000]
+    assert box.data.materials[0].name == "SceneScript Furniture"
+    local = np.array([v.co[:] for v in box.data.vertices])
+    np.testing.assert_allclose(local.max(0) - local.min(0), [1.8, 0.8, 0.8], atol=1e-6)
+    assert box.matrix_world.to_euler().z == pytest.approx(0.3, abs=1e-6)
+    assert tuple(box.matrix_world.translation) == pytest.approx((0.5, 2.0, 0.4), abs=1e-6)
+
+
+def test_rebuild_replaces_the_previous_build(build_room):
+    build_room(ISSUE_ROOMS, name="issue_rooms.txt")
+    first = scene_state()
+    coll = build_room(ISSUE_ROOMS, name="issue_rooms.txt")
+    assert scene_state() == first  # same names, same meshes: nothing duplicated or left over
+    assert not any("." in o.name for o in coll.objects)
+    assert len([c for c in bpy.data.collections if c.scenescript_room.is_room]) == 1
+
+
+def test_rebuild_after_edit_replaces_everything(build_room):
+    build_room(ISSUE_ROOMS, name="issue_rooms.txt")
+    coll = build_room(ISSUE_ROOMS.replace("make_window", "# make_window"), name="issue_rooms.txt")
+    assert not objects_of(coll, "WINDOW")
+    assert "Window 2000" not in bpy.data.objects and "Window 2000" not in bpy.data.meshes
+    assert not objects_of(coll, "WALL")[0].modifiers
+
+
+def test_failed_build_leaves_the_scene_exactly_as_it_was(addon, build_room, monkeypatch):
+    build_room(ISSUE_ROOMS, name="issue_rooms.txt")
+    before = scene_state()
+    build = module(addon, "build")
+
+    def broken(*args, **kwargs):
+        raise RuntimeError("simulated failure half-way through the build")
+
+    monkeypatch.setattr(build, "place_bbox", broken)  # after walls, cutters, floors are made
+    with pytest.raises(RuntimeError, match="simulated failure"):
+        build.build_room(bpy.context, language.parse(WITH_BOX), name="issue_rooms")
+    assert scene_state() == before
