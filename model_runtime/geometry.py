@@ -26,6 +26,7 @@ MAX_OPENING_OFFSET = 0.35  # m: farthest an opening's centre may lie from its wa
 ALONG_TOL = 0.05  # m: how far an opening may overhang its wall's ends or top
 PARALLEL_TOL = math.radians(5.0)
 CUTTER_MARGIN = 0.01  # m: cutters stick out of walls by this, so no faces are coplanar
+MITRE_LIMIT = 4.0  # a mitre reaching farther out than this many wall depths keeps the plain end (sharp corners)
 
 
 # ---------------------------------------------------------------------------------
@@ -422,10 +423,81 @@ def wall_extents(walls: list[Wall], thickness: float) -> dict[int, tuple[float, 
     return extents
 
 
-def wall_solid(wall: Wall, extent: tuple[float, float]) -> np.ndarray:
-    """(8, 3) slab vertices in the wall's frame."""
+def _outer_offset(extent: tuple[float, float]) -> float:
+    """The y of a room wall's outer face in its frame: the extent's side away from the line."""
+    return extent[1] if abs(extent[1]) >= abs(extent[0]) else extent[0]
+
+
+def wall_joints(walls: list[Wall], extents: dict[int, tuple[float, float]]) -> dict[int, tuple[float, float]]:
+    """For each wall of a room, where its slab's outer face ends: (x at the a-end, x at
+    the b-end) in the wall's frame, for `wall_solid`'s `outer_ends`.
+
+    Neighbouring walls of a room meet in a mitre: each outer face runs on to where it
+    meets the outer face of the wall before or after it in the room's loop, so the two
+    slabs share the mitre face from the inner corner to that point. That fills the
+    outside corner (no notch) and, at a reflex corner, pulls the outer face back (no
+    overlap). Where neighbours are nearly parallel, or the corner is so sharp that the
+    mitre would reach far out (MITRE_LIMIT), or the wall is too short for its two
+    mitres, the wall keeps its plain end there. Walls of no room are not in the result.
+    """
+    by_id = {w.id: w for w in walls}
+    rooms = find_rooms(walls)
+    sides = interior_sides(walls, rooms)
+
+    def outer_line(w: Wall) -> tuple[np.ndarray, np.ndarray, float]:
+        u, _ = wall_vector(w)
+        offset = _outer_offset(extents[w.id])
+        normal = np.array([-u[1], u[0]])
+        return np.array(w.a[:2], float) + normal * offset, u, abs(offset)
+
+    def meet(w: Wall, other: Wall, at_b: bool) -> float:
+        """x (in w's frame) where w's outer line meets other's; the plain end if it does not."""
+        _, length = wall_vector(w)
+        plain = length / 2 if at_b else -length / 2
+        p, u, depth = outer_line(w)
+        q, v, other_depth = outer_line(other)
+        cross = u[0] * v[1] - u[1] * v[0]
+        if abs(cross) <= math.sin(PARALLEL_TOL):
+            return plain
+        d = q - p
+        t = (d[0] * v[1] - d[1] * v[0]) / cross  # along w from its outer line's a-end
+        end = np.array(w.b[:2] if at_b else w.a[:2], float)
+        if np.hypot(*(p + t * u - end)) > MITRE_LIMIT * max(depth, other_depth):
+            return plain
+        return float(t - length / 2)
+
+    joints: dict[int, tuple[float, float]] = {}
+    for room in rooms:
+        ids, count = room.wall_ids, len(room.wall_ids)
+        for i, wid in enumerate(ids):
+            w = by_id[wid]
+            before, after = by_id[ids[i - 1]], by_id[ids[(i + 1) % count]]
+            # The walk meets `before` at the wall's a-end when the wall runs along the walk.
+            at_a, at_b = (before, after) if sides[wid] > 0 else (after, before)
+            x_a, x_b = meet(w, at_a, False), meet(w, at_b, True)
+            if x_a >= x_b:  # too short for both mitres: the outer face would turn inside out
+                _, length = wall_vector(w)
+                x_a, x_b = -length / 2, length / 2
+            joints[wid] = (x_a, x_b)
+    return joints
+
+
+def wall_solid(wall: Wall, extent: tuple[float, float],
+               outer_ends: tuple[float, float] | None = None) -> np.ndarray:
+    """(8, 3) slab vertices in the wall's frame, in `box`'s order (so BOX_FACES fits).
+
+    The face on the wall's line spans a→b. Without `outer_ends` (a wall of no room)
+    the slab is a box; with them (from `wall_joints`) the outer face spans
+    outer_ends[0]..outer_ends[1] instead, the mitred prism of a room's wall."""
     _, length = wall_vector(wall)
-    return box(-length / 2, length / 2, extent[0], extent[1], 0.0, wall.height)
+    solid = box(-length / 2, length / 2, extent[0], extent[1], 0.0, wall.height)
+    if outer_ends is not None:
+        outer = _outer_offset(extent)
+        # box's vertices 0, 1, 4, 5 lie at y0 and 2, 3, 6, 7 at y1 (x0 at 0, 3, 4, 7).
+        on_outer = [0, 1, 4, 5] if outer == extent[0] else [2, 3, 6, 7]
+        for k in on_outer:
+            solid[k, 0] = outer_ends[0] if k in (0, 3, 4, 7) else outer_ends[1]
+    return solid
 
 
 def cutter_solid(opening: Opening, walls: dict[int, Wall], extents: dict[int, tuple[float, float]]) -> np.ndarray:

@@ -427,3 +427,33 @@ def format(scene: Scene | Iterable[Entity]) -> str:  # noqa: A001 - the natural 
 def to_dict(entity: Entity) -> dict:
     """A JSON-ready dict of one entity (the exporters write a list of these)."""
     return {"command": entity.command, **dict(entity_fields(entity))}
+
+
+# ---------------------------------------------------------------------------------
+# Telling a script from a table of numbers
+
+_NUMBER = re.compile(r"[-+]?(\d+\.?\d*|\.\d+)([eE][-+]?\d+)?|[-+]?(nan|inf)", re.IGNORECASE)
+_ROW_SEPARATORS = re.compile(r"[\s,;]+")
+
+
+def looks_like_script(text: str) -> bool:
+    """True if `text` reads as a scene script rather than a point cloud saved as text.
+
+    `.txt` is both: an XYZ cloud (one point per line, numbers only) and our script
+    (`make_*` commands). A script has at least one line whose command is `make_…` —
+    a known command or a misspelt one, so that a script with typos still opens as a
+    script and shows its errors — and no row of numbers only. Headers, comments and
+    blank lines decide nothing. Give it the file's first few kilobytes: the answer
+    does not need the rest.
+    """
+    saw_command = False
+    for raw in _LINE_BREAK.split(text):
+        line = raw.strip()
+        if not line or line.startswith(("#", "//")):
+            continue
+        fields = [f for f in _ROW_SEPARATORS.split(line) if f]
+        if fields[0].startswith("make_"):
+            saw_command = True
+        elif all(_NUMBER.fullmatch(f) for f in fields):
+            return False  # a row of a table of points
+    return saw_command

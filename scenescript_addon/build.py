@@ -89,7 +89,7 @@ def _store_matrix(obj, matrix: Matrix):
 
 
 def set_mesh(mesh, verts: np.ndarray, faces: list) -> None:
-    """Replace the mesh's geometry with `verts` (n,3) and `faces` (lists of indices)."""
+    """Replace the mesh's geometry with `verts` (n,3) and `faces` (lists of indices), flat-shaded."""
     mesh.clear_geometry()  # keeps the material slots
     verts = np.asarray(verts, np.float32).reshape(-1, 3)
     sizes = np.fromiter((len(f) for f in faces), np.int32, len(faces))
@@ -100,7 +100,11 @@ def set_mesh(mesh, verts: np.ndarray, faces: list) -> None:
     mesh.loops.foreach_set("vertex_index", loops)
     mesh.polygons.add(len(faces))
     mesh.polygons.foreach_set("loop_start", np.concatenate([[0], np.cumsum(sizes)[:-1]]).astype(np.int32))
+    # Walls, floors and boxes are planar faces meeting at hard edges. A new mesh is
+    # smooth-shaded (no sharp_face attribute): its normals would be averaged across the
+    # 90° edges of an 8-vertex slab and show as gradients.
     mesh.update(calc_edges=True)
+    mesh.shade_flat()
 
 
 def get_material(key: str, created: _Created | None = None):
@@ -189,9 +193,10 @@ def write_params(obj, entity, order: int | None = None, source: bool = False) ->
 # Placing one object: mesh, transform, parameters
 
 
-def place_wall(obj, wall: language.Wall, extent) -> None:
+def place_wall(obj, wall: language.Wall, extent, outer_ends=None) -> None:
+    """The wall's slab in its frame; `outer_ends` (geometry.wall_joints) mitres a room's wall."""
     origin, yaw, _ = geometry.wall_frame(wall)
-    set_mesh(obj.data, geometry.wall_solid(wall, extent), geometry.BOX_FACES)
+    set_mesh(obj.data, geometry.wall_solid(wall, extent, outer_ends), geometry.BOX_FACES)
     matrix = frame_matrix(origin, yaw)
     obj.matrix_world = matrix
     _store_matrix(obj, matrix)
@@ -307,12 +312,13 @@ def build_room(context, scene: language.Scene, *, name: str, thickness: float = 
 
         walls = scene.wall_by_id()
         extents = geometry.wall_extents(scene.walls, thickness)
+        joints = geometry.wall_joints(scene.walls, extents)
         wall_mat, frame_mat = get_material("wall", created), get_material("frame", created)
         wall_objects = {}
         for order, wall in enumerate(scene.walls):
             obj = _new_object(object_name(wall), coll, created, [wall_mat, frame_mat])
             write_params(obj, wall, order, source=True)
-            place_wall(obj, wall, extents[wall.id])
+            place_wall(obj, wall, extents[wall.id], joints.get(wall.id))
             wall_objects[wall.id] = obj
         for order, opening in enumerate(scene.openings):
             obj = _new_object(object_name(opening), coll, created, [frame_mat])
@@ -370,12 +376,22 @@ def room_name_for(text) -> str:
 # Rebuilding one object after a parameter edit
 
 
+def _mesh_is(mesh, verts: np.ndarray) -> bool:
+    """True if the mesh already holds these vertices (to float32 precision)."""
+    if len(mesh.vertices) != len(verts):
+        return False
+    co = np.empty(len(verts) * 3, np.float32)
+    mesh.vertices.foreach_get("co", co)
+    return bool(np.allclose(co.reshape(-1, 3), verts, rtol=0, atol=1e-5))
+
+
 def rebuild_object(obj) -> None:
     """Rebuild `obj` from its parameters (plus any viewport move since it was placed).
 
     A wall also re-places the cutters that hang on it, refreshes the slabs of walls
-    whose thickness share changed, the booleans and the floors; an opening refreshes
-    its cutter and the booleans of its walls; a box its mesh.
+    whose shape changed (their share of a gap, or a mitre at a corner with it), the
+    booleans and the floors; an opening refreshes its cutter and the booleans of its
+    walls; a box its mesh.
     """
     coll = room_collection(obj)
     if coll is None:
@@ -392,11 +408,13 @@ def rebuild_object(obj) -> None:
     extents = geometry.wall_extents(scene.walls, coll.scenescript_room.thickness)
 
     if kind == "WALL":
+        joints = geometry.wall_joints(scene.walls, extents)
         for wall in scene.walls:
             other = wall_objects[wall.id]
-            if other is obj or tuple(other.scenescript.extent) != tuple(np.float32(extents[wall.id])):
+            solid = geometry.wall_solid(wall, extents[wall.id], joints.get(wall.id))
+            if other is obj or not _mesh_is(other.data, solid):
                 write_params(other, wall)
-                place_wall(other, wall, extents[wall.id])
+                place_wall(other, wall, extents[wall.id], joints.get(wall.id))
         for opening in scene.openings:  # cutters: world placement kept, parent re-placed
             write_params(by_id[opening.id], opening)
             place_cutter(by_id[opening.id], opening, walls, extents, wall_objects)

@@ -118,22 +118,69 @@ def read_script(path: Path, *, lenient: bool) -> language.Scene:
     return scene
 
 
-def check_output(path: Path, what: str, allowed: list[str]) -> Path:
+def check_output(path: Path, what: str, allowed: list[str], made_folders: list[Path] | None = None) -> Path:
+    """The output path, resolved; its missing parent folders are made (and listed in
+    `made_folders`, so that a failed run can remove them again)."""
     path = path.expanduser().resolve()
     if path.suffix.lower() not in allowed:
         shown = f"file type '{path.suffix}'" if path.suffix else "a file name without an extension"
         raise UserError(f"{what} {path.name}: cannot write {shown}, use one of {', '.join(allowed)}")
+    made = make_folders(path.parent)
+    if made_folders is not None:
+        made_folders.extend(made)
     try:
         export.check_writable(path)
     except ValueError as exc:
+        remove_folders(made)
         raise UserError(str(exc)) from None
     return path
 
 
+def make_folders(folder: Path) -> list[Path]:
+    """Make `folder` and any missing parents; returns those made, outermost first.
+    A file in the way or a folder that cannot be made is a UserError."""
+    missing = []
+    while not folder.exists() and folder != folder.parent:
+        missing.append(folder)
+        folder = folder.parent
+    if not folder.is_dir():
+        if not missing:  # the output's own folder is a file: check_writable says so
+            return []
+        raise UserError(f"cannot make the folder {missing[-1]}: {folder} is not a folder")
+    made = []
+    for new in reversed(missing):
+        try:
+            new.mkdir()
+        except OSError as exc:
+            remove_folders(made)
+            raise UserError(f"cannot make the folder {new}: {exc.strerror or exc}") from None
+        made.append(new)
+    return made
+
+
+def remove_folders(folders: list[Path]) -> None:
+    """Remove folders this run made, innermost first, where they are still empty."""
+    for folder in reversed(folders):
+        try:
+            folder.rmdir()
+        except OSError:
+            pass  # not empty (or gone): leave it
+
+
 def run_build(args) -> None:
+    """Build and write; folders made for the outputs are removed again if it fails."""
+    made_folders: list[Path] = []
+    try:
+        _run_build(args, made_folders)
+    except BaseException:
+        remove_folders(made_folders)
+        raise
+
+
+def _run_build(args, made_folders: list[Path]) -> None:
     script = Path(args.script).expanduser()
-    output = check_output(Path(args.output), "output", _output_extensions())
-    preview = check_output(Path(args.preview), "preview", [".png"]) if args.preview else None
+    output = check_output(Path(args.output), "output", _output_extensions(), made_folders)
+    preview = check_output(Path(args.preview), "preview", [".png"], made_folders) if args.preview else None
     if not (math.isfinite(args.thickness) and 0.005 <= args.thickness <= 1.0):
         raise UserError(f"--thickness must be between 0.005 and 1 m, got {args.thickness}")
     scene = read_script(script, lenient=args.skip_bad_lines)
@@ -225,8 +272,12 @@ def render_preview(context, collection, path: Path) -> None:
         render.image_settings.file_format = "PNG"
         render.filepath = str(path)
         shading = scene.display.shading
+        # Studio lighting fixed in the world (not to the camera) on flat-shaded walls:
+        # each face one even tone, told apart by the way it faces, and no wall facing the
+        # camera left in the dark. Cavity shading would smudge every edge and corner.
         shading.light, shading.color_type = "STUDIO", "MATERIAL"
-        shading.show_cavity = True
+        shading.studio_light, shading.use_world_space_lighting = "studio.sl", True
+        shading.show_cavity = False
         bpy.ops.render.render(write_still=True)
     except RuntimeError as exc:
         raise UserError(f"cannot render the preview: {str(exc).strip().splitlines()[-1]}") from None

@@ -4,6 +4,10 @@ Reading is model_runtime.pointcloud's (numpy); here the arrays become a mesh of 
 vertices in one vectorised foreach_set, with colours as a FLOAT_COLOR point attribute,
 and a geometry-nodes modifier (Mesh to Points, Set Material) so that the cloud shows
 as points in the viewport and in renders.
+
+A `.txt` is also the scene script's own format: one that reads as a script
+(model_runtime.language.looks_like_script) becomes the scene's script and is built,
+through the Load Script and Build Room operators, instead of failing as a cloud.
 """
 
 from __future__ import annotations
@@ -16,12 +20,15 @@ from bpy.props import CollectionProperty, StringProperty
 from bpy.types import FileHandler, Operator, OperatorFileListElement
 from bpy_extras.io_utils import ImportHelper
 
+from model_runtime import language
+
 NODE_GROUP = "SceneScript Points"
 MODIFIER = "SceneScript Points"
 COLOR_ATTRIBUTE = "Col"
 MATERIAL_COLOURED = "SceneScript Points"
 MATERIAL_PLAIN = "SceneScript Points (no colour)"
 EXTENSIONS = ".ply;.pcd;.xyz;.txt;.csv;.gz;.pts"
+SCRIPT_SNIFF_BYTES = 64 * 1024  # enough lines to tell a script from a cloud; never the whole scan
 
 
 def srgb_to_linear(c: np.ndarray) -> np.ndarray:
@@ -123,6 +130,20 @@ def cloud_object(context, cloud, name: str, radius: float):
     return obj
 
 
+def is_script_file(path: Path) -> bool:
+    """True for a .txt whose first lines read as a scene script (a cloud's are numbers)."""
+    if path.suffix.lower() != ".txt":
+        return False
+    try:
+        with open(path, "rb") as f:
+            head = f.read(SCRIPT_SNIFF_BYTES)
+    except OSError:
+        return False  # the cloud reader says what is wrong with the file
+    if b"\0" in head:
+        return False
+    return language.looks_like_script(head.decode("utf-8-sig", errors="replace"))
+
+
 def _stem(path: Path) -> str:
     name = path.name
     for ext in (".gz", ".csv", ".ply", ".pcd", ".xyz", ".txt", ".pts"):
@@ -131,7 +152,8 @@ def _stem(path: Path) -> str:
 
 
 class SCENESCRIPT_OT_import_pointcloud(Operator, ImportHelper):
-    """Import a scan (PLY, PCD, XYZ/TXT/CSV, Aria semidense_points.csv.gz) as a point cloud"""
+    """Import a scan (PLY, PCD, XYZ/TXT/CSV, Aria semidense_points.csv.gz) as a point cloud;
+    a .txt scene script becomes the scene's script and is built"""
 
     bl_idname = "scenescript.import_pointcloud"
     bl_label = "Import Point Cloud"
@@ -158,9 +180,13 @@ class SCENESCRIPT_OT_import_pointcloud(Operator, ImportHelper):
         paths = self._paths()
         wm = context.window_manager
         wm.progress_begin(0, 2 * len(paths))
-        imported = []
+        imported, scripts = [], 0
         try:
             for step, path in enumerate(paths):
+                if is_script_file(path):
+                    scripts += self._load_and_build(context, path)
+                    wm.progress_update(2 * step + 2)
+                    continue
                 try:
                     cloud = read_cloud(path)
                 except CloudReadError as exc:  # nothing created for this file
@@ -175,7 +201,7 @@ class SCENESCRIPT_OT_import_pointcloud(Operator, ImportHelper):
         finally:
             wm.progress_end()
         if not imported:
-            return {"CANCELLED"}
+            return {"FINISHED"} if scripts else {"CANCELLED"}
         for obj in context.view_layer.objects:
             obj.select_set(False)
         for obj, _ in imported:
@@ -186,10 +212,38 @@ class SCENESCRIPT_OT_import_pointcloud(Operator, ImportHelper):
             self.report({"INFO"}, f"Imported {count:,} points as '{obj.name}'")
         return {"FINISHED"}
 
+    def _load_and_build(self, context, path: Path) -> int:
+        """Load `path` as the scene's script and build it; 1 if it was loaded, else 0.
+        A script that does not build (a bad line, say) stays loaded, for the Text Editor."""
+        # An operator called from Python raises RuntimeError with the errors it reported.
+        try:
+            loaded = bpy.ops.scenescript.load_script(filepath=str(path))
+        except RuntimeError as exc:
+            self.report({"ERROR"}, _first_error(exc))
+            return 0
+        if "FINISHED" not in loaded:
+            return 0
+        text = context.scene.scenescript.text
+        try:
+            built, why = "FINISHED" in bpy.ops.scenescript.build_room(), ""
+        except RuntimeError as exc:
+            built, why = False, f": {_first_error(exc)}"
+        if built:
+            self.report({"INFO"}, f"{path.name} is a scene script: loaded as '{text.name}' and built")
+        else:
+            self.report({"WARNING"}, f"{path.name} is a scene script, loaded as '{text.name}' but not built{why}")
+        return 1
+
+
+def _first_error(exc: RuntimeError) -> str:
+    """The first message of an operator's RuntimeError ("Error: …" lines, one per report)."""
+    lines = str(exc).strip().splitlines() or ["failed"]
+    return lines[0].removeprefix("Error: ").strip()
+
 
 class SCENESCRIPT_FH_pointcloud(FileHandler):
     bl_idname = "SCENESCRIPT_FH_pointcloud"
-    bl_label = "SceneScript point cloud"
+    bl_label = "SceneScript point cloud or script"
     bl_import_operator = "scenescript.import_pointcloud"
     bl_file_extensions = EXTENSIONS
 

@@ -2,10 +2,10 @@
 
 Once per session the extension zip is built with tools/build_extension.py (the same
 path as `make extension`), installed with `bpy.ops.extensions.package_install_files`
-into a throw-away BLENDER_USER_RESOURCES, and enabled. Tests then talk to the
-installed add-on (`bl_ext.user_default.scenescript`), never to the source tree, so
-what is tested is what ships. If building or installing fails, every test that
-needs the add-on fails with the reason: nothing is skipped.
+into a throw-away BLENDER_USER_RESOURCES (tests/conftest.py sets it), and enabled.
+Tests then talk to the installed add-on (`bl_ext.user_default.scenescript`), never
+to the source tree, so what is tested is what ships. If building or installing
+fails, every test that needs the add-on fails with the reason: nothing is skipped.
 """
 
 from __future__ import annotations
@@ -14,15 +14,12 @@ import importlib
 import os
 import subprocess
 import sys
-import tempfile
 from pathlib import Path
 
-# Blender reads this once, when bpy is first imported: it must be set before that, so
-# that the user's own Blender configuration is neither read nor touched.
-_USER_RESOURCES = tempfile.mkdtemp(prefix="scenescript-blender-user-")
-if "bpy" in sys.modules:
-    raise RuntimeError("bpy was imported before tests/blender/conftest.py could isolate BLENDER_USER_RESOURCES")
-os.environ["BLENDER_USER_RESOURCES"] = _USER_RESOURCES
+# tests/conftest.py has pointed BLENDER_USER_RESOURCES at a throw-away folder before
+# anything could import bpy; without it, Blender would install into the user's own.
+if not Path(os.environ.get("BLENDER_USER_RESOURCES", "")).name.startswith("scenescript-blender-user-"):
+    raise RuntimeError("BLENDER_USER_RESOURCES is not isolated: run the tests through tests/conftest.py")
 
 import bpy  # noqa: E402
 import pytest  # noqa: E402

@@ -138,23 +138,79 @@ def test_one_object_per_entity_and_a_floor_per_room(room):
     assert {o.name for o in room.objects} >= {f"Wall {i}" for i in range(8)} | {"Door 1000", "Window 2000"}
 
 
-def test_wall_bounds_match_parameters_within_a_millimetre(room):
+def wall_local_verts(obj, wall: language.Wall) -> np.ndarray:
+    """The evaluated mesh's vertices in the wall's own frame: x along a→b, y across, z up."""
+    origin, yaw, _ = geometry.wall_frame(wall)
+    c, s = math.cos(yaw), math.sin(yaw)
+    return (evaluated_world_verts(obj) - np.array(origin)) @ np.array([[c, -s, 0], [s, c, 0], [0, 0, 1]])
+
+
+def loop_neighbours(walls: list[language.Wall]) -> dict[int, tuple[int, int]]:
+    """For each wall of a room: the walls that meet it at its a-end and at its b-end."""
+    by_id = {w.id: w for w in walls}
+    found = {}
+    for wall in walls:
+        ends = []
+        for end in (wall.a, wall.b):
+            ends.append(next(o.id for o in walls if o is not wall and end in (o.a, o.b)))
+        found[wall.id] = tuple(ends)
+    assert set(found) == set(by_id)
+    return found
+
+
+def test_wall_faces_match_parameters_within_a_millimetre(room):
     scene = language.parse(ISSUE_ROOMS)
     extents = geometry.wall_extents(scene.walls, THICKNESS)
+    neighbours = loop_neighbours(scene.walls)
     walls = objects_of(room, "WALL")
     for wall in scene.walls:
-        obj = walls[wall.id]
-        # In the wall's own frame: x along a→b, y across, z up.
-        origin, yaw, length = geometry.wall_frame(wall)
-        world = evaluated_world_verts(obj) - np.array(origin)
-        c, s = math.cos(yaw), math.sin(yaw)
-        local = world @ np.array([[c, -s, 0], [s, c, 0], [0, 0, 1]])
-        lo, hi = local.min(axis=0), local.max(axis=0)
+        local = wall_local_verts(walls[wall.id], wall)
+        _, _, length = geometry.wall_frame(wall)
         y0, y1 = extents[wall.id]
-        np.testing.assert_allclose(lo, [-length / 2, y0, 0.0], atol=MM, err_msg=f"wall {wall.id}")
-        np.testing.assert_allclose(hi, [length / 2, y1, wall.height], atol=MM, err_msg=f"wall {wall.id}")
+        outer_y = y1 if abs(y1) > abs(y0) else y0
+        msg = f"wall {wall.id}"
+        # Nothing sticks out of the slab's span across the wall, its floor or its top.
+        np.testing.assert_allclose([local[:, 1].min(), local[:, 1].max()], [y0, y1], atol=MM, err_msg=msg)
+        np.testing.assert_allclose([local[:, 2].min(), local[:, 2].max()], [0.0, wall.height], atol=MM, err_msg=msg)
+        # The inner face is the wall line: a to b, from the base to the height.
+        inner = local[np.abs(local[:, 1]) < MM]
+        np.testing.assert_allclose([inner[:, 0].min(), inner[:, 0].max()], [-length / 2, length / 2],
+                                   atol=MM, err_msg=msg)
+        # The outer face lies at the extent and runs on over each outside corner by the
+        # depth of the wall met there: the mitre that closes the corner.
+        outer = local[np.abs(local[:, 1] - outer_y) < MM]
+        at_a, at_b = (abs(np.subtract(*extents[n])) for n in neighbours[wall.id])
+        np.testing.assert_allclose([outer[:, 0].min(), outer[:, 0].max()], [-length / 2 - at_a, length / 2 + at_b],
+                                   atol=MM, err_msg=msg)
     # The two walls between the rooms share the gap and do not intersect.
     assert evaluated_world_verts(walls[1])[:, 0].max() < evaluated_world_verts(walls[5])[:, 0].min()
+
+
+def test_walls_of_a_room_fill_its_outline_with_no_notch_and_no_overlap(room):
+    # Room 1's walls, from outside in: their volumes add up to the ring between the
+    # outer outline (grown by each wall's depth) and the floor, times the height.
+    scene = language.parse(ISSUE_ROOMS)
+    extents = geometry.wall_extents(scene.walls, THICKNESS)
+    depth = {i: abs(np.subtract(*extents[i])) for i in range(4)}
+    x0, x1, y0, y1 = -2.0 - depth[3], 3.5 + depth[1], 0.1 - depth[2], 4.0 + depth[0]
+    ring = (x1 - x0) * (y1 - y0) - 5.5 * 3.9
+    walls = objects_of(room, "WALL")
+    assert sum(base_volume(walls[i]) for i in range(4)) == pytest.approx(ring * 2.8, rel=1e-5)
+    # ... and the corner where walls 0 and 1 meet is filled up to both outer faces.
+    corner = np.array([x1, y1, 0.0])
+    for wall_id in (0, 1):
+        assert np.min(np.linalg.norm(evaluated_world_verts(walls[wall_id]) - corner, axis=1)) < MM
+
+
+def test_every_built_mesh_is_flat_shaded(build_room):
+    coll = build_room(WITH_BOX, name="flat.txt", ceiling=True)
+    depsgraph = bpy.context.evaluated_depsgraph_get()
+    kinds = set()
+    for obj in coll.objects:
+        kinds.add(obj.scenescript.kind)
+        for mesh in (obj.data, obj.evaluated_get(depsgraph).data):  # also the cut walls
+            assert len(mesh.polygons) and not any(p.use_smooth for p in mesh.polygons), obj.name
+    assert kinds == {"WALL", "DOOR", "WINDOW", "FLOOR", "CEILING", "BBOX"}
 
 
 def test_door_passage_is_open_through_both_walls(room):

@@ -13,6 +13,7 @@ import subprocess
 import sys
 
 import bpy
+import numpy as np
 import pytest
 
 from pathlib import Path
@@ -45,9 +46,20 @@ def script(tmp_path, two_rooms):
     return path
 
 
-def test_build_glb_with_preview(script, tmp_path, two_rooms):
-    out, png = tmp_path / "out" / "rooms.glb", tmp_path / "out" / "preview.png"
-    out.parent.mkdir()
+def seen_luminance(path) -> np.ndarray:
+    """Luminance of the rendered (opaque) pixels of a PNG, 0..1."""
+    image = bpy.data.images.load(str(path))
+    try:
+        pixels = np.array(image.pixels[:], np.float32).reshape(-1, 4)
+    finally:
+        bpy.data.images.remove(image)
+    seen = pixels[pixels[:, 3] > 0.5]
+    return seen[:, :3] @ np.array([0.2126, 0.7152, 0.0722], np.float32)
+
+
+def test_build_glb_with_preview_into_new_folders(script, tmp_path, two_rooms):
+    # Neither folder exists yet: the command makes them.
+    out, png = tmp_path / "out" / "deeper" / "rooms.glb", tmp_path / "pictures" / "preview.png"
     result = run_cli("build", script, "-o", out, "--preview", png, "--ceiling", "--thickness", "0.12")
     assert result.returncode == 0, result.stderr
     assert out.stat().st_size > 1000
@@ -56,6 +68,17 @@ def test_build_glb_with_preview(script, tmp_path, two_rooms):
     assert png_size(png) == (800, 600)
     assert png.stat().st_size > 10_000  # a picture, not a blank frame
     assert str(out) in result.stdout.splitlines()
+    # Lit walls, not walls in shadow: the light-grey walls make up most of the picture,
+    # and no part of the room is near black.
+    luminance = seen_luminance(png)
+    assert len(luminance) > 0.1 * 800 * 600
+    assert np.median(luminance) > 0.45 and (luminance < 0.15).mean() < 0.01
+
+
+def test_a_failed_build_leaves_no_new_folder(tmp_path):
+    result = run_cli("build", tmp_path / "nowhere.txt", "-o", tmp_path / "new" / "folder" / "x.glb")
+    assert result.returncode == 1 and "no such file" in result.stderr
+    assert not (tmp_path / "new").exists()
 
 
 def test_bad_script_names_the_line(tmp_path, two_rooms):
@@ -95,9 +118,11 @@ def test_failures_exit_non_zero_with_one_line(script, tmp_path, args, reason):
 # The handler itself, in this process: what `blender -c scenescript …` runs.
 
 @pytest.mark.parametrize("args, code, reason", [
-    (["build", "{script}", "-o", "{tmp}/no/such/folder/x.glb"], 1, "does not exist"),
     (["build", "{script}", "-o", "/proc/x.glb"], 1, "cannot write /proc/x.glb"),  # even for root
+    (["build", "{script}", "-o", "/proc/new/x.glb"], 1, "cannot make the folder /proc/new"),
+    (["build", "{script}", "-o", "{tmp}/x.glb", "--preview", "/proc/new/x.png"], 1, "cannot make the folder"),
     (["build", "{script}", "-o", "{script}/x.glb"], 1, "is not a folder"),
+    (["build", "{script}", "-o", "{script}/new/x.glb"], 1, "is not a folder"),
     (["build", "{script}", "-o", "{tmp}/x"], 1, "without an extension"),
     (["build", "{script}", "-o", "{tmp}/x.glb", "--preview", "{tmp}/x.jpg"], 1, "file type '.jpg'"),
     (["build", "{script}", "-o", "{tmp}/x.glb", "--thickness", "-1"], 1, "--thickness"),

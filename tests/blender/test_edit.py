@@ -69,6 +69,9 @@ def test_moving_a_wall_by_its_parameters_keeps_neighbours_apart(room):
     # The door stays where it was in the world and still passes through both walls.
     assert np.allclose(np.array(door.matrix_world), np.array(door_before), atol=1e-5)
     assert door_open([walls[1], walls[5]], 2.2)
+    # The neighbours' mitres follow: walls 0 and 2 still reach wall 1's new outer face.
+    for neighbour in (0, 2):
+        assert evaluated_world_verts(walls[neighbour])[:, 0].max() == pytest.approx(x1.max(), abs=1e-5)
 
 
 def test_wall_edit_updates_the_floor(room):

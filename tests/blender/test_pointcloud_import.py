@@ -8,6 +8,7 @@ import bpy
 import numpy as np
 import pytest
 
+from model_runtime import language
 from model_runtime.pointcloud import read_cloud, write_ply
 from test_build import scene_state
 
@@ -154,3 +155,60 @@ def test_a_bad_file_is_one_line_error_and_the_scene_is_untouched(empty_scene, tm
     message = str(failure.value).strip()
     assert name in message and "Traceback" not in message and len(message.splitlines()) == 1
     assert scene_state() == before and bpy.context.scene.scenescript.point_cloud is None
+
+
+# ---------------------------------------------------------------------------------
+# .txt is a cloud format and the script's format: the importer tells them apart.
+
+
+def drop_files(*paths):
+    """What dropping files on the viewport runs: the FileHandler's operator with directory + files."""
+    with bpy.context.temp_override(scene=bpy.context.scene, view_layer=bpy.context.view_layer):
+        return bpy.ops.scenescript.import_pointcloud(directory=str(paths[0].parent),
+                                                     files=[{"name": p.name} for p in paths])
+
+
+def room_collections():
+    return [c for c in bpy.data.collections if c.scenescript_room.is_room]
+
+
+def test_dropped_script_txt_becomes_the_script_and_is_built(empty_scene, tmp_path, two_rooms):
+    path = tmp_path / "flat.txt"
+    path.write_text(two_rooms)
+    assert drop_files(path) == {"FINISHED"}
+    settings = bpy.context.scene.scenescript
+    assert settings.text is not None and settings.text.as_string() == two_rooms
+    assert settings.point_cloud is None
+    (room,) = room_collections()
+    assert room.scenescript_room.text_name == settings.text.name
+    walls = [o for o in room.objects if o.scenescript.kind == "WALL"]
+    assert len(walls) == len(language.parse(two_rooms).walls)
+
+
+def test_dropped_script_with_a_bad_line_is_loaded_but_not_built(empty_scene, tmp_path, two_rooms, capfd):
+    path = tmp_path / "typo.txt"
+    path.write_text(two_rooms.replace("make_window", "make_windw"))
+    assert import_cloud(path) == {"FINISHED"}  # the script is loaded, to be fixed in the Text Editor
+    assert bpy.context.scene.scenescript.text.as_string() == path.read_text()
+    assert not room_collections() and not any(o.type == "MESH" for o in bpy.data.objects)
+    assert "make_windw" in capfd.readouterr().out  # the user is told which line is wrong
+
+
+def test_xyz_txt_is_still_a_cloud(empty_scene, tmp_path):
+    path = tmp_path / "scan.txt"
+    xyz = np.random.default_rng(3).uniform(-1, 1, (500, 3)).astype(np.float32)
+    np.savetxt(path, xyz, header="x y z", fmt="%.6f")
+    assert drop_files(path) == {"FINISHED"}
+    settings = bpy.context.scene.scenescript
+    assert settings.text is None and not room_collections()
+    np.testing.assert_allclose(positions(settings.point_cloud), xyz, atol=1e-6)
+
+
+def test_a_script_and_a_cloud_dropped_together(empty_scene, tmp_path, two_rooms):
+    script, cloud = tmp_path / "rooms.txt", tmp_path / "scan.xyz"
+    script.write_text(two_rooms)
+    cloud.write_text("0 0 0\n1 1 1\n2 2 2\n")
+    assert drop_files(script, cloud) == {"FINISHED"}
+    settings = bpy.context.scene.scenescript
+    assert settings.text.name == "rooms.txt" and len(room_collections()) == 1
+    assert len(settings.point_cloud.data.vertices) == 3

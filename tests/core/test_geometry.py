@@ -371,6 +371,159 @@ def test_slabs_of_every_wall_pair_are_disjoint_in_a_grid():
             assert overlap[0] * overlap[1] < 1e-6, (walls[i].id, walls[j].id)  # corners may touch, never overlap
 
 
+# Mitred slabs: a room's walls join at their corners with no notch and no overlap.
+
+
+def mitred_footprints(walls: list[Wall], thickness: float) -> dict[int, np.ndarray]:
+    """Each wall's slab footprint in world xy (the solid's bottom face, made counter-clockwise)."""
+    extents = G.wall_extents(walls, thickness)
+    joints = G.wall_joints(walls, extents)
+    footprints = {}
+    for w in walls:
+        origin, yaw, _ = G.wall_frame(w)
+        quad = to_world(G.wall_solid(w, extents[w.id], joints.get(w.id)), origin, yaw)[:4, :2]
+        footprints[w.id] = quad if polygon_area(quad) > 0 else quad[::-1]
+    return footprints
+
+
+def clip(subject: np.ndarray, window: np.ndarray) -> np.ndarray:
+    """Sutherland–Hodgman: the part of convex polygon `subject` inside convex CCW `window`."""
+    out = list(subject)
+    for i in range(len(window)):
+        p, q = window[i], window[(i + 1) % len(window)]
+        inside = lambda r: (q[0] - p[0]) * (r[1] - p[1]) - (q[1] - p[1]) * (r[0] - p[0]) >= 0  # noqa: E731
+        points, out = out, []
+        for j, r in enumerate(points):
+            s = points[j - 1]
+            if inside(r) != inside(s):  # the edge s→r crosses the window's edge p→q
+                d, e = r - s, q - p
+                t = ((p[0] - s[0]) * e[1] - (p[1] - s[1]) * e[0]) / (d[0] * e[1] - d[1] * e[0])
+                out.append(s + t * d)
+            if inside(r):
+                out.append(r)
+        if not out:
+            return np.zeros((0, 2))
+    return np.array(out)
+
+
+def overlap_area(a: np.ndarray, b: np.ndarray) -> float:
+    common = clip(a, b)
+    return abs(polygon_area(common)) if len(common) >= 3 else 0.0
+
+
+def assert_slabs_fill_the_ring(walls: list[Wall], outer: np.ndarray, inner: np.ndarray, thickness: float):
+    """The footprints tile the ring between the outer and inner outlines: areas add up
+    to the ring's and no two overlap, so there is no gap either."""
+    footprints = mitred_footprints(walls, thickness)
+    ring = abs(polygon_area(np.asarray(outer, float))) - abs(polygon_area(np.asarray(inner, float)))
+    assert sum(abs(polygon_area(f)) for f in footprints.values()) == pytest.approx(ring, rel=1e-9)
+    quads = list(footprints.items())
+    for i, (id_a, a) in enumerate(quads):
+        for id_b, b in quads[i + 1:]:
+            assert overlap_area(a, b) < 1e-9, (id_a, id_b)
+    corners = np.concatenate(list(footprints.values()))
+    for point in outer:  # every outer corner is filled: two slabs end exactly there
+        assert np.sum(np.hypot(*(corners - point).T) < 1e-9) == 2, point
+
+
+def test_mitred_walls_of_a_rectangle_close_every_outside_corner():
+    walls = loop_walls([(0.0, 0.0), (4.0, 0.0), (4.0, 3.0), (0.0, 3.0)], flips={1, 2})  # mixed directions
+    t = 0.2
+    assert_slabs_fill_the_ring(walls, [(-t, -t), (4 + t, -t), (4 + t, 3 + t), (-t, 3 + t)],
+                               [(0, 0), (4, 0), (4, 3), (0, 3)], t)
+    # Still an 8-vertex prism standing on the floor, its inner face exactly the wall line.
+    extents = G.wall_extents(walls, t)
+    joints = G.wall_joints(walls, extents)
+    for w in walls:
+        solid = G.wall_solid(w, extents[w.id], joints[w.id])
+        _, length = G.wall_vector(w)
+        on_line = solid[np.abs(solid[:, 1]) < 1e-12]
+        assert len(solid) == 8 and len(on_line) == 4
+        np.testing.assert_allclose(sorted(on_line[:, 0]), [-length / 2] * 2 + [length / 2] * 2)
+        assert sorted(solid[:, 2]) == [0.0] * 4 + [2.8] * 4
+        np.testing.assert_allclose(sorted(joints[w.id]), [-length / 2 - t, length / 2 + t])
+
+
+def test_box_faces_still_point_outwards_on_a_mitred_slab():
+    walls = loop_walls([(0.0, 0.0), (4.0, 0.0), (4.0, 3.0), (2.0, 3.0), (2.0, 5.0), (0.0, 5.0)])
+    extents = G.wall_extents(walls, 0.3)
+    joints = G.wall_joints(walls, extents)
+    for w in walls:
+        vertices = G.wall_solid(w, extents[w.id], joints[w.id])
+        centre = vertices.mean(axis=0)
+        for face in G.BOX_FACES:
+            p = vertices[list(face)]
+            normal = np.cross(p[1] - p[0], p[2] - p[1])
+            assert np.dot(normal, p.mean(axis=0) - centre) > 0, (w.id, face)
+
+
+def test_mitred_walls_of_an_l_shaped_room_neither_overlap_at_the_reflex_corner_nor_gap():
+    inner = [(0.0, 0.0), (4.0, 0.0), (4.0, 2.0), (2.0, 2.0), (2.0, 4.0), (0.0, 4.0)]
+    t = 0.1
+    outer = [(-t, -t), (4 + t, -t), (4 + t, 2 + t), (2 + t, 2 + t), (2 + t, 4 + t), (-t, 4 + t)]
+    walls = loop_walls(inner[::-1])  # clockwise, as the dataset writes walls
+    assert_slabs_fill_the_ring(walls, outer, inner, t)
+    # At the reflex corner (2, 2) the outer faces stop short of the wall's end, at x or y = 2 + t.
+    extents = G.wall_extents(walls, t)
+    joints = G.wall_joints(walls, extents)
+    reflex = [w for w in walls if (2.0, 2.0, 0.0) in (w.a, w.b)]
+    for w in reflex:
+        _, length = G.wall_vector(w)
+        assert min(abs(x) for x in joints[w.id]) == pytest.approx(length / 2 - t)
+
+
+def test_mitred_walls_of_a_tilted_square():
+    walls = loop_walls([(0.0, 0.0), (3.0, 4.0), (-1.0, 7.0), (-4.0, 3.0)])  # side 5, counter-clockwise
+    t = 0.15
+    footprints = mitred_footprints(walls, t)
+    assert sum(abs(polygon_area(f)) for f in footprints.values()) == pytest.approx((5 + 2 * t) ** 2 - 25)
+    assert all(overlap_area(footprints[i], footprints[j]) < 1e-9 for i in range(4) for j in range(i + 1, 4))
+
+
+def test_mitred_slabs_of_two_adjacent_rooms_never_intersect(two_rooms):
+    footprints = mitred_footprints(two_rooms.walls, 0.2)
+    quads = list(footprints.items())
+    for i, (id_a, a) in enumerate(quads):
+        for id_b, b in quads[i + 1:]:
+            assert overlap_area(a, b) < 1e-9, (id_a, id_b)
+    # The corners of the two walls between the rooms stay apart by the 2 mm of wall_extents.
+    assert footprints[5][:, 0].min() - footprints[1][:, 0].max() == pytest.approx(0.002)
+
+
+def test_mitred_slabs_in_a_grid_of_rooms_never_intersect():
+    walls = grid_of_rooms(8)
+    walls = [replace(w, a=(w.a[0] * 0.95, w.a[1], 0.0), b=(w.b[0] * 0.95, w.b[1], 0.0)) for w in walls]
+    footprints = list(mitred_footprints(walls, 0.5).values())
+    for i in range(len(footprints)):
+        for j in range(i + 1, len(footprints)):
+            assert overlap_area(footprints[i], footprints[j]) < 1e-9
+
+
+def test_collinear_neighbours_and_sharp_corners_keep_plain_ends():
+    # The south side is two collinear walls: where they meet, each keeps its plain end.
+    walls = loop_walls([(0.0, 0.0), (2.0, 0.0), (4.0, 0.0), (4.0, 3.0), (0.0, 3.0)])
+    joints = G.wall_joints(walls, G.wall_extents(walls, 0.2))
+    assert joints[0][1] == pytest.approx(1.0) and joints[1][0] == pytest.approx(-1.0)
+    assert_slabs_fill_the_ring(walls, [(-0.2, -0.2), (4.2, -0.2), (4.2, 3.2), (-0.2, 3.2)],
+                               [(0, 0), (4, 0), (4, 3), (0, 3)], 0.2)
+    # A needle of a room (a 6° corner at the origin): no mitre spike reaches far out.
+    needle = loop_walls([(0.0, 0.0), (5.0, 0.0), (5.0, 0.5)])
+    extents = G.wall_extents(needle, 0.2)
+    joints = G.wall_joints(needle, extents)
+    for w in needle:
+        origin, yaw, length = G.wall_frame(w)
+        solid = to_world(G.wall_solid(w, extents[w.id], joints[w.id]), origin, yaw)
+        reach = [min(np.hypot(*(p[:2] - np.array(w.a[:2]))), np.hypot(*(p[:2] - np.array(w.b[:2])))) for p in solid]
+        assert max(reach) <= G.MITRE_LIMIT * 0.2 + 1e-9
+
+
+def test_walls_of_no_room_have_no_joints_and_stay_boxes():
+    chain = loop_walls([(0.0, 0.0), (3.0, 0.0), (3.0, 3.0), (0.0, 3.0)])[:2]
+    extents = G.wall_extents(chain, 0.2)
+    assert G.wall_joints(chain, extents) == {}
+    np.testing.assert_array_equal(G.wall_solid(chain[0], extents[0]), G.box(-1.5, 1.5, -0.1, 0.1, 0.0, 2.8))
+
+
 def test_wall_of_no_room_is_centred_on_its_line():
     chain = loop_walls([(0.0, 0.0), (3.0, 0.0), (3.0, 3.0), (0.0, 3.0)])[:2]
     assert G.wall_extents(chain, 0.2) == {0: (-0.1, 0.1), 1: (-0.1, 0.1)}

@@ -428,3 +428,35 @@ def test_absurdly_long_line_gives_a_short_message():
 def test_script_error_message_without_errors():
     assert str(ScriptError([])) == "invalid script"
     assert str(LineError(0, "no line")) == "no line"
+
+
+# ---------------------------------------------------------------------------------
+# A .txt is a script or a point cloud (XYZ): telling them apart
+
+
+def test_a_script_looks_like_a_script():
+    assert L.looks_like_script(TWO_ROOMS)
+    assert L.looks_like_script("\ufeff# my flat\n\n" + TWO_ROOMS.replace("\n", "\r\n"))
+    # Typos still make a script (its errors are what the user needs to see), as does
+    # the first few kilobytes of a long one, cut in the middle of a line.
+    assert L.looks_like_script(TWO_ROOMS.replace("make_window", "make_windw"))
+    assert L.looks_like_script(TWO_ROOMS[: len(TWO_ROOMS) - 40])
+
+
+def test_a_point_cloud_does_not(tmp_path):
+    xyz = np.random.default_rng(0).uniform(-5, 5, (200, 6))
+    for header, delimiter in (("", " "), ("x y z r g b", " "), ("X,Y,Z,R,G,B", ","), ("//X Y Z", "\t")):
+        path = tmp_path / "scan.txt"
+        np.savetxt(path, xyz, delimiter=delimiter, header=header, comments="", fmt="%.5g")
+        assert not L.looks_like_script(path.read_text()), header
+    assert not L.looks_like_script("1 2 3\n-4.5e-3 +5 nan\n")
+
+
+@pytest.mark.parametrize("text", ["", "\n\n", "# just a comment\n", "hello world\n", "x y z\n"])
+def test_text_with_no_command_is_no_script(text):
+    assert not L.looks_like_script(text)
+
+
+def test_a_script_with_rows_of_numbers_is_no_script():
+    # A table of points that happens to start with a stray command line stays a cloud.
+    assert not L.looks_like_script(TWO_ROOMS.splitlines()[0] + "\n0.1 0.2 0.3\n0.4 0.5 0.6\n")
