@@ -77,9 +77,9 @@ def pad_by_batch(feats: torch.Tensor, batch: torch.Tensor, batch_size: int):
     counts = torch.bincount(batch, minlength=batch_size)
     K = max(int(counts.max()), 1)
     tokens = feats.new_zeros(batch_size, K, feats.shape[1])
-    padding = torch.ones(batch_size, K, dtype=torch.bool)
+    padding = torch.ones(batch_size, K, dtype=torch.bool, device=feats.device)
     order = torch.argsort(batch, stable=True)
-    slot = torch.arange(len(batch)) - torch.repeat_interleave(torch.cumsum(counts, 0) - counts, counts)
+    slot = torch.arange(len(batch), device=batch.device) - torch.repeat_interleave(torch.cumsum(counts, 0) - counts, counts)
     tokens[batch[order], slot] = feats[order]
     padding[batch[order], slot] = False
     return tokens, padding
@@ -124,7 +124,7 @@ class DecoderLayer(nn.Module):
 
 def fourier(values: torch.Tensor) -> torch.Tensor:
     """(…, P) values in [0, 1] → (…, P · 2 · N_FREQ) sines and cosines."""
-    freqs = (2.0 ** torch.arange(N_FREQ, dtype=values.dtype)) * math.pi
+    freqs = (2.0 ** torch.arange(N_FREQ, dtype=values.dtype, device=values.device)) * math.pi
     angles = values.unsqueeze(-1) * freqs
     return torch.cat([angles.sin(), angles.cos()], -1).flatten(-2)
 
@@ -149,13 +149,13 @@ class Decoder(nn.Module):
 
     def embed(self, commands, values):
         T = commands.shape[1]
-        return self.command(commands) + self.values(fourier(values)) + self.step(torch.arange(T))
+        return self.command(commands) + self.values(fourier(values)) + self.step(torch.arange(T, device=commands.device))
 
     def forward(self, commands, values, memory, memory_padding):
         """Previous lines (B, T) + (B, T, P) → hidden states (B, T, d)."""
         x = self.embed(commands, values)
         T = x.shape[1]
-        causal = torch.ones(T, T, dtype=torch.bool).tril()
+        causal = torch.ones(T, T, dtype=torch.bool, device=x.device).tril()
         memory_mask = ~memory_padding[:, None, None, :]
         for layer in self.layers:
             x = layer(x, memory, causal, memory_mask)

@@ -45,12 +45,12 @@ def neighbour_index(in_coords: torch.Tensor, out_coords: torch.Tensor, stride: i
     keys = coord_keys(in_coords)
     order = torch.argsort(keys)
     sorted_keys = keys[order]
-    result = torch.full((len(OFFSETS), len(out_coords)), -1, dtype=torch.int64)
+    result = torch.full((len(OFFSETS), len(out_coords)), -1, dtype=torch.int64, device=out_coords.device)
     base = out_coords.clone()
     base[:, 1:] *= stride
     for k, offset in enumerate(OFFSETS):
         query = base.clone()
-        query[:, 1:] += torch.from_numpy(offset)
+        query[:, 1:] += torch.from_numpy(offset).to(query.device)
         valid = (query[:, 1:] >= 0).all(1)
         qkeys = coord_keys(query.clamp(min=0))
         pos = torch.searchsorted(sorted_keys, qkeys).clamp(max=len(sorted_keys) - 1)

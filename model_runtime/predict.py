@@ -1,0 +1,199 @@
+"""Scan in, scene script out: `predict_scan` and `python -m model_runtime predict`.
+
+    reader → canonical frame → voxels → encoder → greedy decoding to STOP
+           → post-processing → the scan's own coordinates → a script
+
+    scene, info = predict_scan("room.ply")                  # numpy backend, shipped weights
+    scene, info = predict_scan(xyz, backend="torch", weights="runs/a/weights.npz")
+
+The numpy backend needs nothing but numpy (it is what Blender uses); the torch backend
+runs the same weights through `model.network` and gives the same script.
+"""
+
+from __future__ import annotations
+
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+
+from . import language
+from .pointcloud import CloudReadError, PointCloud, cloud_extension, preprocess, read_cloud
+
+DEFAULT_WEIGHTS = Path(__file__).parent / "weights" / "scenescript_small.npz"
+BACKENDS = ("numpy", "torch")
+STAGES = ("read", "preprocess", "encoder", "decoder", "postprocess")
+SCENE_POINTS = "semidense_points.csv.gz"  # the dataset's scan inside a scene folder
+SCENE_SCRIPT = "ase_scene_language.txt"  # its ground truth: never a scan
+
+
+class Backend:
+    """Loaded weights on one backend: `encode(voxels) → memory`, `decode(memory, max_len) → lines`."""
+
+    def __init__(self, weights=None, backend: str = "numpy"):
+        if backend not in BACKENDS:
+            raise ValueError(f"backend must be one of {', '.join(BACKENDS)}, not {backend!r}")
+        path = Path(weights) if weights is not None else DEFAULT_WEIGHTS
+        if not path.exists():
+            raise ValueError(f"no weights at {path}; train with python -m model_runtime train … or pass --weights")
+        self.name, self.path = backend, path
+        if backend == "numpy":
+            from .runtime import NumpyModel, greedy_decode, load_weights
+
+            self._model = NumpyModel(load_weights(path))
+            self._decode = greedy_decode
+            self.voxel_size, self.max_len = self._model.voxel_size, self._model.max_len
+        else:
+            try:
+                from .model import decode as torch_decode
+            except ImportError as exc:
+                raise ValueError(f"the torch backend needs torch ({exc}); use --backend numpy") from None
+            self._torch = torch_decode
+            self._model = torch_decode.model_from_npz(path)
+            self.voxel_size, self.max_len = self._model.cfg.voxel_size, self._model.cfg.max_len
+
+    def encode(self, voxels):
+        if self.name == "numpy":
+            return self._model.encode(voxels.coords, voxels.feats)
+        return self._torch.encode(self._model, voxels)
+
+    def decode(self, memory, max_len: int | None = None):
+        if self.name == "numpy":
+            return self._decode(self._model, memory, max_len)
+        return self._torch.greedy_decode(self._model, *memory, max_len)
+
+
+def predict_scan(path_or_cloud, *, weights=None, backend: str = "numpy", max_len: int | None = None,
+                 timings: dict | None = None, up: str = "auto"):
+    """A scan (a file path, a PointCloud or an (N, 3) array) → (Scene in the scan's frame, info).
+
+    `weights`: an .npz path (the shipped one when None) or a loaded `Backend` (reused
+    across scans; `backend` is then ignored). `timings` (a dict) receives the seconds
+    per stage. Raises ValueError (CloudReadError for unreadable scans) with a one-line message."""
+    from .model.features import voxel_input
+    from .postprocess import lines_to_scan_scene
+
+    timings = {} if timings is None else timings
+    clock = time.perf_counter()
+
+    def lap(stage: str) -> None:
+        nonlocal clock
+        now = time.perf_counter()
+        timings[stage] = now - clock
+        clock = now
+
+    model = weights if isinstance(weights, Backend) else Backend(weights, backend)
+    clock = time.perf_counter()  # loading the weights is not the scan's time
+    if isinstance(path_or_cloud, (str, Path)):
+        cloud = read_cloud(path_or_cloud)
+    elif isinstance(path_or_cloud, PointCloud):
+        cloud = path_or_cloud
+    else:
+        cloud = np.asarray(path_or_cloud, np.float32)
+    lap("read")
+    prepared = preprocess(cloud, voxel_size=model.voxel_size, up=up)
+    voxels = voxel_input(prepared.cloud.xyz, model.voxel_size)
+    if len(voxels.coords) == 0:
+        raise ValueError("no points within the network's frame (a storey of at most 25.6 m × 25.6 m)")
+    lap("preprocess")
+    memory = model.encode(voxels)
+    lap("encoder")
+    steps = min(max_len or model.max_len, model.max_len)
+    lines = model.decode(memory, steps)
+    lap("decoder")
+    frame = prepared.frame
+    scene, report = lines_to_scan_scene(lines, prepared.to_scan, frame.up if frame is not None else "z")
+    lap("postprocess")
+    info = {
+        "backend": model.name, "weights": str(model.path), "points": len(prepared.cloud),
+        "voxels": len(voxels.coords), "tokens": int(len(memory) if model.name == "numpy" else memory[0].shape[1]),
+        "lines": len(lines), "hit_length_limit": len(lines) >= steps, "removed": report.as_dict(),
+        "warnings": list(prepared.warnings) + report.notes, "timings": dict(timings),
+    }
+    if info["hit_length_limit"]:
+        info["warnings"].append(f"decoding stopped at the length limit ({steps} steps) without STOP")
+    return scene, info
+
+
+# ---------------------------------------------------------------------------------
+# Command line
+
+
+def add_arguments(parser) -> None:
+    parser.add_argument("scans", nargs="+", type=Path,
+                        help="scan files, folders of scans, or scene folders (with semidense_points.csv.gz)")
+    parser.add_argument("-o", "--out", required=True, type=Path,
+                        help="output folder (one <scan>.txt each); a .txt name for a single scan")
+    parser.add_argument("--backend", choices=BACKENDS, default="numpy")
+    parser.add_argument("--weights", type=Path, default=None, help=f"an .npz of weights (default {DEFAULT_WEIGHTS})")
+    parser.add_argument("--max-len", type=int, default=None, help="most decoder steps (default: the model's)")
+    parser.add_argument("--up", default="auto", help="the scan's up axis: auto, z, y, x, -z, -y, -x")
+
+
+def find_scans(paths: list[Path]) -> list[tuple[Path, str]]:
+    """(scan file, output name) for every scan named or inside the folders named."""
+    found: list[tuple[Path, str]] = []
+
+    def add(path: Path) -> None:
+        name = path.parent.name if path.name == SCENE_POINTS else path.name[: -len(cloud_extension(path) or "")]
+        found.append((path, name))
+
+    for path in paths:
+        if not path.is_dir():
+            add(path)  # a missing or unreadable file is reported when it is read
+        elif (path / SCENE_POINTS).is_file():
+            add(path / SCENE_POINTS)
+        else:
+            for child in sorted(path.iterdir()):
+                if child.is_file() and cloud_extension(child) and child.name != SCENE_SCRIPT:
+                    add(child)
+                elif child.is_dir() and (child / SCENE_POINTS).is_file():
+                    add(child / SCENE_POINTS)
+    names: dict[str, int] = {}
+    unique = []
+    for path, name in found:  # two scans of one name must not overwrite each other's script
+        names[name] = names.get(name, 0) + 1
+        unique.append((path, name if names[name] == 1 else f"{name}_{names[name]}"))
+    return unique
+
+
+def _format_timings(timings: dict) -> str:
+    return ", ".join(f"{stage} {timings.get(stage, 0.0):.2f}" for stage in STAGES) + \
+        f" | total {sum(timings.get(s, 0.0) for s in STAGES):.2f} s"
+
+
+def run(args) -> int:
+    scans = find_scans(args.scans)
+    if not scans:
+        print("error: no scans found in " + ", ".join(map(str, args.scans)), file=sys.stderr)
+        return 1
+    if args.max_len is not None and args.max_len < 1:
+        print(f"error: --max-len must be at least 1, got {args.max_len}", file=sys.stderr)
+        return 2
+    single_file = len(scans) == 1 and args.out.suffix == ".txt"
+    try:
+        started = time.perf_counter()
+        backend = Backend(args.weights, args.backend)
+        print(f"weights {backend.path} on {backend.name} ({time.perf_counter() - started:.2f} s to load)")
+        (args.out.parent if single_file else args.out).mkdir(parents=True, exist_ok=True)
+    except (OSError, ValueError) as exc:
+        print(f"error: {exc}", file=sys.stderr)
+        return 1
+    failed = 0
+    for path, name in scans:
+        try:
+            scene, info = predict_scan(path, weights=backend, max_len=args.max_len, up=args.up)
+            target = args.out if single_file else args.out / f"{name}.txt"
+            target.write_text(language.format(scene), encoding="utf-8")
+        except (OSError, ValueError, MemoryError) as exc:  # CloudReadError is a ValueError
+            failed += 1
+            message = str(exc) if isinstance(exc, CloudReadError) else f"{path}: {exc}"
+            print(f"error: {message}", file=sys.stderr)
+            continue
+        print(f"{path} → {target}: {len(scene.walls)} walls, {len(scene.doors)} doors, "
+              f"{len(scene.windows)} windows | {_format_timings(info['timings'])}")
+        for warning in info["warnings"]:
+            print(f"  note: {warning}")
+    print(f"{len(scans) - failed} of {len(scans)} scans reconstructed" + (f", {failed} failed" if failed else ""))
+    return 1 if failed else 0
