@@ -202,7 +202,7 @@ class SceneScriptModel(nn.Module):
                 n += len(h)
         n = max(n, 1)
         total = cmd_loss + bin_loss / n + 4.0 * frac_loss / n
-        return total, {"command": float(cmd_loss), "bins": float(bin_loss) / n, "fracs": float(frac_loss) / n}
+        return total, {"command": cmd_loss.item(), "bins": bin_loss.item() / n, "fracs": frac_loss.item() / n}
 
 
 def count_parameters(model: nn.Module) -> int:

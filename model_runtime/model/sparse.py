@@ -90,7 +90,8 @@ class SparseConv3d(nn.Module):
         # (M, 27·C_in) matrix, so the whole convolution is a single matmul.
         padded = torch.cat([x.feats, x.feats.new_zeros(1, x.feats.shape[1])])
         index = torch.where(index >= 0, index, len(x.feats))
-        columns = padded[index.T].reshape(len(out_coords), -1)
+        # index_select rather than fancy indexing: same values, a much faster backward.
+        columns = padded.index_select(0, index.T.reshape(-1)).view(len(out_coords), -1)
         return SparseTensor(out_coords, columns @ self.weight.reshape(-1, self.weight.shape[2]))
 
 
