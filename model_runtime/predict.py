@@ -28,6 +28,10 @@ SCENE_POINTS = "semidense_points.csv.gz"  # the dataset's scan inside a scene fo
 SCENE_SCRIPT = "ase_scene_language.txt"  # its ground truth: never a scan
 
 
+class Cancelled(Exception):
+    """Prediction stopped because its `progress` callback asked it to (returned False or raised this)."""
+
+
 class Backend:
     """Loaded weights on one backend: `encode(voxels) → memory`, `decode(memory, max_len) → lines`."""
 
@@ -58,31 +62,40 @@ class Backend:
             return self._model.encode(voxels.coords, voxels.feats)
         return self._torch.encode(self._model, voxels)
 
-    def decode(self, memory, max_len: int | None = None):
+    def decode(self, memory, max_len: int | None = None, on_line=None):
+        """`on_line(step, steps)` is called after each decoded line (an exception it raises stops decoding)."""
         if self.name == "numpy":
-            return self._decode(self._model, memory, max_len)
-        return self._torch.greedy_decode(self._model, *memory, max_len)
+            return self._decode(self._model, memory, max_len, on_line)
+        return self._torch.greedy_decode(self._model, *memory, max_len, on_line)
 
 
 def predict_scan(path_or_cloud, *, weights=None, backend: str = "numpy", max_len: int | None = None,
-                 timings: dict | None = None, up: str = "auto"):
+                 timings: dict | None = None, up: str = "auto", progress=None):
     """A scan (a file path, a PointCloud or an (N, 3) array) → (Scene in the scan's frame, info).
 
     `weights`: an .npz path (the shipped one when None) or a loaded `Backend` (reused
     across scans; `backend` is then ignored). `timings` (a dict) receives the seconds
-    per stage. Raises ValueError (CloudReadError for unreadable scans) with a one-line message."""
+    per stage. `progress(fraction, message)`, if given, is called after each stage and
+    each decoded line; returning False (or raising Cancelled) stops the prediction with
+    Cancelled. Raises ValueError (CloudReadError for unreadable scans) with a one-line message."""
     from .model.features import voxel_input
     from .postprocess import lines_to_scan_scene
 
     timings = {} if timings is None else timings
     clock = time.perf_counter()
 
-    def lap(stage: str) -> None:
+    def lap(stage: str, fraction: float, message: str) -> None:
         nonlocal clock
         now = time.perf_counter()
         timings[stage] = now - clock
-        clock = now
+        tell(fraction, message)
+        clock = time.perf_counter()  # the callback's own time is not the stage's
 
+    def tell(fraction: float, message: str) -> None:
+        if progress is not None and progress(fraction, message) is False:
+            raise Cancelled("cancelled")
+
+    tell(0.0, "loading the weights")
     model = weights if isinstance(weights, Backend) else Backend(weights, backend)
     clock = time.perf_counter()  # loading the weights is not the scan's time
     if isinstance(path_or_cloud, (str, Path)):
@@ -91,20 +104,22 @@ def predict_scan(path_or_cloud, *, weights=None, backend: str = "numpy", max_len
         cloud = path_or_cloud
     else:
         cloud = np.asarray(path_or_cloud, np.float32)
-    lap("read")
+    lap("read", 0.05, "read the scan")
     prepared = preprocess(cloud, voxel_size=model.voxel_size, up=up)
     voxels = voxel_input(prepared.cloud.xyz, model.voxel_size)
     if len(voxels.coords) == 0:
         raise ValueError("no points within the network's frame (a storey of at most 25.6 m × 25.6 m)")
-    lap("preprocess")
+    lap("preprocess", 0.15, f"{len(voxels.coords):,} voxels")
     memory = model.encode(voxels)
-    lap("encoder")
+    lap("encoder", 0.30, "encoded the scan")
     steps = min(max_len or model.max_len, model.max_len)
-    lines = model.decode(memory, steps)
-    lap("decoder")
+    # Decoding is most of the time: its share of the bar moves one line at a time.
+    lines = model.decode(memory, steps,
+                         lambda step, total: tell(0.30 + 0.65 * step / total, f"decoding: line {step}"))
+    lap("decoder", 0.95, f"decoded {len(lines)} lines")
     frame = prepared.frame
     scene, report = lines_to_scan_scene(lines, prepared.to_scan, frame.up if frame is not None else "z")
-    lap("postprocess")
+    lap("postprocess", 1.0, "done")
     info = {
         "backend": model.name, "weights": str(model.path), "points": len(prepared.cloud),
         "voxels": len(voxels.coords), "tokens": int(len(memory) if model.name == "numpy" else memory[0].shape[1]),

@@ -15,6 +15,7 @@ _MODULE_NAMES = (
     "operators",
     "io_pointcloud",
     "export",
+    "reconstruct",
     "panels",
     "cli",
 )

@@ -1,4 +1,5 @@
-"""Headless use: `blender -c scenescript build room.txt -o room.glb`.
+"""Headless use: `blender -c scenescript build room.txt -o room.glb`, and
+`blender -c scenescript reconstruct scan.ply -o room.glb` (the network writes the script).
 
 The same handler serves `python -m scenescript_addon build …` (the bpy module), so
 both take the same arguments and give the same exit codes:
@@ -9,14 +10,18 @@ both take the same arguments and give the same exit codes:
 from __future__ import annotations
 
 import argparse
+import concurrent.futures
+import importlib.util
 import math
+import subprocess
 import sys
+import time
 from pathlib import Path
 
 import bpy
 from mathutils import Vector
 
-from model_runtime import language
+from model_runtime import language, predict
 
 from . import build, export
 
@@ -53,13 +58,48 @@ def build_parser() -> argparse.ArgumentParser:
                     "are written beside it.")
     build_command.add_argument("script", metavar="SCRIPT", help="the scene script (.txt)")
     build_command.add_argument("-o", "--output", metavar="OUT", required=True, help="the file to write")
-    build_command.add_argument("--thickness", type=float, default=0.10, metavar="T",
-                       help="wall thickness in metres (default: 0.10)")
-    build_command.add_argument("--ceiling", action="store_true", help="give each room a ceiling too")
-    build_command.add_argument("--preview", metavar="PNG", help="also render a picture of the room (Workbench)")
+    _add_room_arguments(build_command)
     build_command.add_argument("--skip-bad-lines", action="store_true",
                        help="leave out bad lines (reported on stderr) instead of failing")
+    reconstruct_command = commands.add_parser(
+        "reconstruct", help="reconstruct scans into rooms (the network writes the script) and write them out",
+        description="Reconstruct SCAN with the network, build its script into a room and write it to OUT "
+                    f"({', '.join(_output_extensions())}), with the script (.txt) and entities (.json) beside it. "
+                    "Several scans or a folder: OUT is a folder, and each scan gets <name>.<format> there.")
+    reconstruct_command.add_argument("scans", metavar="SCAN", nargs="+",
+                                     help="scan files, folders of scans, or scene folders (semidense_points.csv.gz)")
+    reconstruct_command.add_argument("-o", "--output", metavar="OUT", required=True,
+                                     help="the file to write (one scan), or the folder (several)")
+    reconstruct_command.add_argument("--script-out", metavar="TXT", help="also write the script here (one scan)")
+    _add_room_arguments(reconstruct_command)
+    reconstruct_command.add_argument("--format", default=".glb", metavar="EXT",
+                                     help="file type for each scan when OUT is a folder (default: .glb)")
+    reconstruct_command.add_argument("--backend", choices=predict.BACKENDS, default="numpy",
+                                     help="the network's implementation (default: numpy)")
+    reconstruct_command.add_argument("--weights", metavar="W.npz",
+                                     help=f"trained weights (default: {predict.DEFAULT_WEIGHTS.name}, shipped)")
+    reconstruct_command.add_argument("--up", default="auto", help="the scans' up axis: auto, z, y, x, -z, -y, -x")
+    reconstruct_command.add_argument("--jobs", type=_at_least_one, default=1, metavar="N",
+                                     help="reconstruct N scans at once, each in its own process (default: 1)")
     return parser
+
+
+def _add_room_arguments(command) -> None:
+    """The options every command that builds a room takes."""
+    command.add_argument("--thickness", type=float, default=0.10, metavar="T",
+                         help="wall thickness in metres (default: 0.10)")
+    command.add_argument("--ceiling", action="store_true", help="give each room a ceiling too")
+    command.add_argument("--preview", metavar="PNG", help="also render a picture of the room (Workbench)")
+
+
+def _at_least_one(value: str) -> int:
+    try:
+        number = int(value)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"invalid number: {value!r}") from None
+    if number < 1:
+        raise argparse.ArgumentTypeError(f"must be at least 1, got {number}")
+    return number
 
 
 def _output_extensions():
@@ -78,6 +118,8 @@ def main(argv: list[str]) -> int:
     try:
         if args.command == "build":
             run_build(args)
+        elif args.command == "reconstruct":
+            return run_reconstruct(args)
     except UserError as exc:
         print(f"{COMMAND_ID}: {exc}", file=sys.stderr)
         return 1
@@ -192,18 +234,32 @@ def _run_build(args, made_folders: list[Path]) -> None:
         raise UserError(f"writing {output.name} would overwrite {script.name} with a different script: "
                         "choose another output name")
 
+    written = write_room(scene, name=script.stem or "Room", source=script.name, output=output, preview=preview,
+                         thickness=args.thickness, ceiling=args.ceiling, script_text=script_text)
+    for path in written:
+        print(path)
+
+
+def write_room(scene: language.Scene, *, name: str, source: str, output: Path, preview: Path | None,
+               thickness: float, ceiling: bool, script_text: str, add_extras=None) -> list[str]:
+    """In a fresh empty file: the script as the Text '<name>.txt', the room built from
+    `scene`, written to `output` (+ .txt, .json) and, if asked, the preview picture.
+    `add_extras(context)` may add objects first (they are saved in a .blend, never
+    exported or rendered). Returns the written files; UserError names `source` on failure."""
     # Start from an empty file: `blender -c` opens the startup file (cube, camera, light).
     bpy.ops.wm.read_homefile(use_empty=True)
     context = bpy.context
-    name = script.stem or "Room"
+    extras = add_extras(context) if add_extras is not None else []
+    for obj in extras:
+        obj.hide_render = True  # the preview shows the room
     text = bpy.data.texts.new(f"{name}.txt")
     text.from_string(script_text)
-    _set_scene_settings(context.scene, text=text, thickness=args.thickness, ceiling=args.ceiling)
+    _set_scene_settings(context.scene, text=text, thickness=thickness, ceiling=ceiling)
     try:
-        collection = build.build_room(context, scene, name=name, thickness=args.thickness,
-                                      ceiling=args.ceiling, text_name=text.name)
+        collection = build.build_room(context, scene, name=name, thickness=thickness,
+                                      ceiling=ceiling, text_name=text.name)
     except (ValueError, RuntimeError) as exc:
-        raise UserError(f"{script.name}: cannot build the room: {exc}") from None
+        raise UserError(f"{source}: cannot build the room: {exc}") from None
     try:
         written = export.export_room(context, collection, output, script_text=script_text)
     except (ValueError, RuntimeError, OSError) as exc:
@@ -211,14 +267,179 @@ def _run_build(args, made_folders: list[Path]) -> None:
     if preview is not None:
         render_preview(context, collection, preview)
         written.append(str(preview))
-    for path in written:
-        print(path)
+    return written
 
 
 def _set_scene_settings(scene, *, text, thickness: float, ceiling: bool) -> None:
     """Record the build's settings on the scene, so that a saved .blend rebuilds the same way."""
     settings = scene.scenescript
     settings.text, settings.thickness, settings.ceiling = text, thickness, ceiling
+
+
+# ---------------------------------------------------------------------------------
+# reconstruct
+
+
+def run_reconstruct(args) -> int:
+    """One scan → OUT is a file; several scans or a folder → OUT is a folder with
+    <name>.<format> per scan, going on past bad scans, a summary at the end."""
+    if not (math.isfinite(args.thickness) and 0.005 <= args.thickness <= 1.0):
+        raise UserError(f"--thickness must be between 0.005 and 1 m, got {args.thickness}")
+    paths = [Path(scan).expanduser() for scan in args.scans]
+    if len(paths) == 1 and not paths[0].is_dir():
+        scan, name = predict.find_scans(paths)[0]
+        made_folders: list[Path] = []
+        try:
+            reconstruct_one(args, scan, name, Path(args.output), made_folders)
+        except BaseException:
+            remove_folders(made_folders)
+            raise
+        return 0
+    if args.script_out or args.preview:
+        raise UserError("--script-out and --preview name one file: use them with a single scan "
+                        "(each scan's script is written beside its output anyway)")
+    return reconstruct_many(args, paths)
+
+
+def reconstruct_one(args, scan: Path, name: str, output: Path, made_folders: list[Path], backend=None) -> None:
+    """Reconstruct one scan and write its room, script and (if asked) preview; prints the
+    written files and the timings. `backend`: a loaded predict.Backend to reuse."""
+    from model_runtime.pointcloud import read_cloud
+
+    from . import io_pointcloud
+
+    output = check_output(output, "output", _output_extensions(), made_folders)
+    preview = check_output(Path(args.preview), "preview", [".png"], made_folders) if args.preview else None
+    script_out = check_output(Path(args.script_out), "--script-out", [".txt"], made_folders) \
+        if args.script_out else None
+    written_paths = {output, export.beside(output, ".txt"), export.beside(output, ".json"), preview, script_out}
+    if scan.resolve() in written_paths:
+        raise UserError(f"{scan.name}: the outputs would overwrite the scan itself: choose another output name")
+
+    timings: dict = {}
+    started = time.perf_counter()
+    try:
+        backend = backend or predict.Backend(args.weights, args.backend)
+    except ValueError as exc:  # no weights, bad weights, no torch: not the scan's fault
+        raise UserError(str(exc)) from None
+    load_s = time.perf_counter() - started
+    try:
+        started = time.perf_counter()
+        cloud = read_cloud(scan)
+        read_s = time.perf_counter() - started
+        scene, info = predict.predict_scan(cloud, weights=backend, up=args.up, timings=timings)
+    except predict.CloudReadError as exc:  # names the file already
+        raise UserError(str(exc)) from None
+    except (ValueError, OSError, MemoryError) as exc:
+        raise UserError(f"{scan.name}: {getattr(exc, 'strerror', None) or exc}") from None
+    timings["read"] = read_s  # the cloud was read here (it also goes into the .blend)
+    if not scene.walls:
+        raise UserError(f"{scan.name}: the network found no walls in {info['points']:,} points "
+                        "(are these the right weights for this scan?)")
+    script_text = language.format(scene)
+    started = time.perf_counter()
+    written = write_room(scene, name=name, source=scan.name, output=output, preview=preview,
+                         thickness=args.thickness, ceiling=args.ceiling, script_text=script_text,
+                         add_extras=lambda context: [io_pointcloud.cloud_object(context, cloud, f"{name} scan", 0.01)])
+    write_s = time.perf_counter() - started
+    if script_out is not None and script_out != export.beside(output, ".txt"):
+        script_out.write_text(script_text, encoding="utf-8")
+        written.append(str(script_out))
+    for path in written:
+        print(path)
+    for warning in info["warnings"]:
+        print(f"  note: {warning}")
+    print(f"{scan} → {output.name}: {len(scene.walls)} walls, {len(scene.doors)} doors, "
+          f"{len(scene.windows)} windows")
+    print(f"timings: {predict._format_timings(timings)} | weights {load_s:.2f} s, build + write {write_s:.2f} s")
+
+
+def reconstruct_many(args, paths: list[Path]) -> int:
+    scans = predict.find_scans(paths)
+    if not scans:
+        raise UserError("no scans found in " + ", ".join(map(str, paths)))
+    extension = args.format if args.format.startswith(".") else f".{args.format}"
+    if extension.lower() not in _output_extensions():
+        raise UserError(f"--format {args.format}: use one of {', '.join(_output_extensions())}")
+    folder = Path(args.output).expanduser().resolve()
+    if folder.suffix.lower() in _output_extensions():
+        raise UserError(f"{folder.name}: with several scans OUT is a folder (each scan gets <name>{extension})")
+    made = make_folders(folder)
+    if not folder.is_dir():
+        raise UserError(f"{folder}: is not a folder")
+    targets = [(scan, name, folder / f"{name}{extension}") for scan, name in scans]
+    command = _own_command()
+    if args.jobs > 1 and len(targets) > 1 and command is not None:
+        failures = _reconstruct_in_processes(args, targets, command)
+    else:
+        failures = _reconstruct_here(args, targets)
+    done = len(targets) - len(failures)
+    if not done:
+        remove_folders(made)  # nothing was written: leave no empty folder behind
+    print(f"{done} ok, {len(failures)} failed" + (":" if failures else ""))
+    for scan, reason in failures:
+        print(f"  {reason}" if scan.name in reason else f"  {scan}: {reason}")
+    return 1 if failures else 0
+
+
+def _reconstruct_here(args, targets) -> list[tuple[Path, str]]:
+    """One scan after another in this process (the weights loaded once)."""
+    try:
+        backend = predict.Backend(args.weights, args.backend)
+    except ValueError as exc:  # no scan could be reconstructed
+        raise UserError(str(exc)) from None
+    failures = []
+    for scan, name, output in targets:
+        try:
+            reconstruct_one(args, scan, name, output, [], backend=backend)
+        except UserError as exc:
+            print(f"{COMMAND_ID}: {exc}", file=sys.stderr)
+            failures.append((scan, str(exc)))
+        except Exception as exc:  # noqa: BLE001 - one scan's bug must not stop the others
+            reason = f"internal error: {type(exc).__name__}: {exc}".splitlines()[0]
+            print(f"{COMMAND_ID}: {scan.name}: {reason}", file=sys.stderr)
+            failures.append((scan, reason))
+    return failures
+
+
+def _own_command() -> list[str] | None:
+    """How to start this same command afresh: Blender's `-c scenescript`, or the bpy module's
+    `python -m scenescript_addon`; None if neither can be started (then scans run here)."""
+    if bpy.app.binary_path:  # inside Blender
+        return [bpy.app.binary_path, "--command", COMMAND_ID]
+    if importlib.util.find_spec("scenescript_addon") is not None:
+        return [sys.executable, "-m", "scenescript_addon"]
+    return None
+
+
+def _reconstruct_in_processes(args, targets, command: list[str]) -> list[tuple[Path, str]]:
+    """Each scan in its own process (a fresh Blender each), at most --jobs at once."""
+    options = ["--backend", args.backend, "--up", args.up, "--thickness", repr(args.thickness)]
+    if args.ceiling:
+        options.append("--ceiling")
+    if args.weights:
+        options += ["--weights", str(Path(args.weights).expanduser().resolve())]
+
+    def one(target):
+        scan, _, output = target
+        done = subprocess.run([*command, "reconstruct", str(scan.resolve()), "-o", str(output), *options],
+                              capture_output=True, text=True)
+        return target, done
+
+    failures = []
+    with concurrent.futures.ThreadPoolExecutor(max_workers=args.jobs) as pool:
+        for (scan, _, output), done in pool.map(one, targets):
+            if done.returncode == 0:  # pass on its report, not Blender's exporter chatter
+                ours = (str(output.parent), str(scan.resolve()), "  note:", "timings:")
+                print("\n".join(line for line in done.stdout.splitlines() if line.startswith(ours)))
+                continue
+            ours = [line for line in done.stderr.splitlines() if line.startswith(COMMAND_ID + ":")]
+            others = [line for line in done.stderr.splitlines() if line.strip()]
+            reason = (ours or others or [f"exit status {done.returncode}"])[-1]
+            reason = reason.removeprefix(COMMAND_ID + ":").strip()
+            print(f"{COMMAND_ID}: {reason}", file=sys.stderr)
+            failures.append((scan, reason))
+    return failures
 
 
 # ---------------------------------------------------------------------------------

@@ -34,6 +34,12 @@ class SCENESCRIPT_PT_pointcloud(_SceneScriptPanel, Panel):
         layout.operator("scenescript.import_pointcloud", icon="IMPORT")
         layout.prop(settings, "point_cloud")
         layout.prop(settings, "point_size")
+        # Reconstruct: the network reads the selected cloud (see reconstruct.py)
+        reconstruct = context.scene.scenescript_reconstruct
+        row = layout.row(align=True)
+        row.prop(reconstruct, "backend", text="")
+        row.prop(reconstruct, "weights", text="")
+        layout.operator("scenescript.reconstruct", icon="MOD_BUILD")
 
 
 class SCENESCRIPT_PT_script(_SceneScriptPanel, Panel):

@@ -56,8 +56,9 @@ def encode(model: SceneScriptModel, voxels: VoxelInput) -> tuple[torch.Tensor, t
 
 @torch.no_grad()
 def greedy_decode(model: SceneScriptModel, memory: torch.Tensor, padding: torch.Tensor,
-                  max_len: int | None = None) -> list[codec.Line]:
-    """The entity lines the network writes (START and STOP left out), at most `max_len` steps."""
+                  max_len: int | None = None, on_line=None) -> list[codec.Line]:
+    """The entity lines the network writes (START and STOP left out), at most `max_len` steps;
+    `on_line(lines so far, steps)` after each line, as in `runtime.decode.greedy_decode`."""
     model.eval()
     dec = model.decoder
     steps = min(max_len or model.cfg.max_len, model.cfg.max_len)
@@ -79,4 +80,6 @@ def greedy_decode(model: SceneScriptModel, memory: torch.Tensor, padding: torch.
         lines.append(line)
         commands.append(line.command)
         values.append(line_values(line))
+        if on_line is not None:
+            on_line(len(lines), steps)
     return lines

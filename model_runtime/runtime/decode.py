@@ -37,11 +37,13 @@ def line_values(line: codec.Line) -> np.ndarray:
     return codec.normalised_values(commands, bins, fracs)[0]
 
 
-def greedy_decode(model: NumpyModel, tokens: np.ndarray, max_len: int | None = None) -> list[codec.Line]:
+def greedy_decode(model: NumpyModel, tokens: np.ndarray, max_len: int | None = None,
+                  on_line=None) -> list[codec.Line]:
     """The entity lines the network writes for these encoder tokens (START and STOP left out).
 
     At most `max_len` decoder steps (the config's max_len when None): a network that
-    never writes STOP still ends."""
+    never writes STOP still ends. `on_line(lines so far, steps)` after each decoded line
+    (progress; an exception it raises stops decoding)."""
     steps = min(max_len or model.max_len, model.max_len)
     state = model.start(tokens, steps)
     lines: list[codec.Line] = []
@@ -52,4 +54,6 @@ def greedy_decode(model: NumpyModel, tokens: np.ndarray, max_len: int | None = N
         if line.command == codec.STOP:
             break
         lines.append(line)
+        if on_line is not None:
+            on_line(len(lines), steps)
     return lines

@@ -1,0 +1,347 @@
+"""Reconstruct: the selected point cloud → a scene script → a built room.
+
+Inference is model_runtime.predict's. What lives here is how Blender waits for it
+without freezing: the cloud's vertices are copied in the main thread (bpy is not
+thread-safe), `predict_scan` runs on that copy in a worker thread, and a modal
+operator polls the worker's queue on a window-manager timer — progress bar, a status
+line with the stage, Esc to cancel. Back in the main thread the script goes into a
+Text datablock and build.build_room builds it: one undo step, or on any failure an
+error in the status bar and the scene as it was.
+
+Without a window (background mode, the bpy module, tests) the same job runs
+synchronously: `execute` always does that, `invoke` when there is no event loop.
+"""
+
+from __future__ import annotations
+
+import importlib.util
+import queue
+import threading
+from pathlib import Path
+
+import bpy
+import numpy as np
+from bpy.props import EnumProperty, PointerProperty, StringProperty
+from bpy.types import Operator, PropertyGroup
+
+from model_runtime import language, predict
+
+from . import build, preferences
+
+TIMER_SECONDS = 0.1
+MAX_REPORTED_WARNINGS = 5
+
+
+# ---------------------------------------------------------------------------------
+# Settings: the backend and the weights (stored with the scene, shown in the panel)
+
+
+def _backend_items(self, context):
+    global _HAS_TORCH
+    if _HAS_TORCH is None:  # looked up once (a search of sys.path), not on every redraw
+        _HAS_TORCH = importlib.util.find_spec("torch") is not None
+    return _BACKEND_ITEMS if _HAS_TORCH else _BACKEND_ITEMS[:1]
+
+
+_HAS_TORCH = None
+
+
+# Kept at module level: Blender needs the strings of dynamic enum items to stay alive.
+_BACKEND_ITEMS = [
+    ("numpy", "numpy", "The portable forward pass: needs nothing but numpy"),
+    ("torch", "torch", "The same network through PyTorch (installed in Blender's Python)"),
+]
+
+
+class SCENESCRIPT_PG_reconstruct(PropertyGroup):
+    backend: EnumProperty(name="Backend", items=_backend_items,
+                          description="Which implementation of the network runs the scan")
+    weights: StringProperty(name="Weights", subtype="FILE_PATH", default="",
+                            description="An .npz of trained weights; empty: the add-on's preference, "
+                                        "else the weights shipped with the add-on")
+
+
+def weights_path(context) -> Path:
+    """The weights to use: the scene's choice, else the preference (if it has one), else the shipped ones."""
+    chosen = context.scene.scenescript_reconstruct.weights
+    if chosen:
+        return Path(bpy.path.abspath(chosen))
+    preferred = getattr(preferences.get(context), "weights_path", "")
+    return Path(bpy.path.abspath(preferred)) if preferred else predict.DEFAULT_WEIGHTS
+
+
+def backend_name(context) -> str:
+    # An enum whose items depend on torch reads as '' when the stored item is gone.
+    return context.scene.scenescript_reconstruct.backend or "numpy"
+
+
+# ---------------------------------------------------------------------------------
+# The cloud
+
+
+def is_cloud(obj) -> bool:
+    """A mesh object with vertices that is not part of a built room."""
+    return (obj is not None and obj.type == "MESH" and len(obj.data.vertices) > 0
+            and obj.scenescript.kind == "NONE")
+
+
+def find_cloud(context):
+    """The active object if it is a cloud, else the scene's point cloud."""
+    for obj in (context.active_object, context.scene.scenescript.point_cloud):
+        if is_cloud(obj):
+            return obj
+    return None
+
+
+def cloud_points(obj) -> np.ndarray:
+    """(N, 3) float32 world-space positions of the object's vertices (its transform applied)."""
+    if obj.mode == "EDIT":
+        obj.update_from_editmode()
+    mesh = obj.data
+    co = np.empty(len(mesh.vertices) * 3, np.float32)
+    mesh.vertices.foreach_get("co", co)
+    matrix = np.array(obj.matrix_world, np.float64)
+    return (co.reshape(-1, 3) @ matrix[:3, :3].T + matrix[:3, 3]).astype(np.float32)
+
+
+# ---------------------------------------------------------------------------------
+# The job: predict_scan on a copy of the points, in a worker thread or right here
+
+
+_loaded: dict = {}  # (path, mtime, backend) → predict.Backend: weights load once, not per run
+_loading = threading.Lock()
+
+
+def load_backend(path: Path, backend: str) -> predict.Backend:
+    try:
+        key = (str(path), path.stat().st_mtime_ns, backend)
+    except OSError:
+        key = None  # missing: Backend says so in its own words
+    with _loading:
+        if key is None or key not in _loaded:
+            loaded = predict.Backend(path, backend)
+            _loaded.clear()
+            _loaded[key] = loaded
+        return _loaded[key]
+
+
+def one_line(exc: BaseException) -> str:
+    lines = [line.strip() for line in str(exc).splitlines() if line.strip()]
+    return lines[0] if lines else type(exc).__name__
+
+
+class Job:
+    """One reconstruction. Its messages, in order, on `messages`:
+    ("progress", (fraction, text)) any number of times, then exactly one of
+    ("done", (scene, info)), ("error", one-line reason) or ("cancelled", None)."""
+
+    def __init__(self, points: np.ndarray, *, name: str, weights: Path, backend: str):
+        self.points, self.name, self.weights, self.backend = points, name, Path(weights), backend
+        self.messages: queue.Queue = queue.Queue()
+        self._stop = threading.Event()
+        self._thread: threading.Thread | None = None
+
+    def start(self) -> None:
+        """Run in a worker thread; read `messages` (or `take()`) for the outcome."""
+        self._thread = threading.Thread(target=self.run, name=f"SceneScript reconstruct {self.name}", daemon=True)
+        self._thread.start()
+
+    def cancel(self) -> None:
+        """Ask the job to stop: it does at its next progress step (each stage, each decoded line)."""
+        self._stop.set()
+
+    def run(self) -> None:
+        """The whole job in the calling thread; never raises."""
+        try:
+            self.progress(0.0, "loading the weights")
+            model = load_backend(self.weights, self.backend)
+            scene, info = predict.predict_scan(self.points, weights=model, progress=self.progress)
+        except predict.Cancelled:
+            self.messages.put(("cancelled", None))
+        except (ValueError, OSError, MemoryError) as exc:  # weights or scan the network cannot use
+            self.messages.put(("error", one_line(exc)))
+        except Exception as exc:  # noqa: BLE001 - a bug is still one line in the status bar
+            self.messages.put(("error", f"internal error: {type(exc).__name__}: {one_line(exc)}"))
+        else:
+            self.messages.put(("done", (scene, info)))
+
+    def take(self) -> list:
+        """The messages that have arrived since the last call (never waits)."""
+        taken = []
+        while True:
+            try:
+                taken.append(self.messages.get_nowait())
+            except queue.Empty:
+                return taken
+
+    def progress(self, fraction: float, text: str) -> bool:
+        """predict_scan's callback (worker thread): pass the step on, or stop if cancelled."""
+        if self._stop.is_set():
+            raise predict.Cancelled("cancelled")
+        self.messages.put(("progress", (fraction, text)))
+        return True
+
+
+def outcome(messages: list):
+    """The final (kind, value) among a job's messages, or None while it still runs."""
+    finals = [m for m in messages if m[0] != "progress"]
+    return finals[-1] if finals else None
+
+
+# ---------------------------------------------------------------------------------
+# Back in the main thread: the script and the room
+
+
+def apply_scene(context, scene: language.Scene, *, name: str):
+    """Write `scene` into the Text '<name>.txt' and build it with the scene's settings;
+    the Text becomes the scene's script. Returns (collection, text). On failure the
+    Text is as it was (or gone, if this made it) and build_room has left nothing."""
+    settings = context.scene.scenescript
+    text_name = f"{name}.txt"
+    text = bpy.data.texts.get(text_name)
+    previous = text.as_string() if text is not None else None
+    if text is None:
+        text = bpy.data.texts.new(text_name)
+    try:
+        text.from_string(language.format(scene))
+        collection = build.build_room(context, scene, name=build.room_name_for(text), thickness=settings.thickness,
+                                      ceiling=settings.ceiling, solver=settings.solver, text_name=text.name)
+    except BaseException:
+        if previous is None:
+            bpy.data.texts.remove(text)
+        else:
+            text.from_string(previous)
+        raise
+    settings.text = text
+    return collection, text
+
+
+def format_timings(info: dict) -> str:
+    """'read 0.01, preprocess 0.05, … | total 0.40 s' (the weights' loading not included)."""
+    return predict._format_timings(info["timings"])
+
+
+# ---------------------------------------------------------------------------------
+# The operator
+
+
+class SCENESCRIPT_OT_reconstruct(Operator):
+    """Reconstruct a room from the selected point cloud: the network writes its scene script, which is then built"""
+
+    bl_idname = "scenescript.reconstruct"
+    bl_label = "Reconstruct Room"
+    bl_options = {"REGISTER", "UNDO"}
+
+    @classmethod
+    def poll(cls, context):
+        if find_cloud(context) is None:
+            cls.poll_message_set("Select a point cloud (a mesh object with vertices), e.g. File > Import > "
+                                 "Point Cloud")
+            return False
+        path = weights_path(context)
+        if not path.is_file():
+            cls.poll_message_set(f"No weights at {path}: train them (python -m model_runtime train) "
+                                 "or choose a weights file in the Reconstruct panel")
+            return False
+        return True
+
+    def _new_job(self, context) -> Job:
+        cloud = find_cloud(context)
+        return Job(cloud_points(cloud), name=cloud.name, weights=weights_path(context), backend=backend_name(context))
+
+    def execute(self, context):
+        """The whole reconstruction, synchronously (scripts, background mode)."""
+        job = self._new_job(context)
+        job.run()
+        return self._finish(context, job, outcome(job.take()))
+
+    def invoke(self, context, event):
+        if context.window is None or bpy.app.background:  # no event loop to come back to
+            return self.execute(context)
+        self._job = self._new_job(context)
+        self._job.start()
+        wm = context.window_manager
+        self._timer = wm.event_timer_add(TIMER_SECONDS, window=context.window)
+        wm.modal_handler_add(self)
+        wm.progress_begin(0, 100)
+        self._show(context, "starting")
+        return {"RUNNING_MODAL"}
+
+    def modal(self, context, event):
+        job = self._job
+        if event.type == "ESC":
+            job.cancel()  # the worker stops at its next step; what it would have made is dropped
+            self._end_ui(context)
+            self.report({"WARNING"}, f"Reconstruction of '{job.name}' cancelled, nothing was built")
+            return {"CANCELLED"}
+        if event.type != "TIMER":
+            return {"PASS_THROUGH"}
+        messages = job.take()
+        for kind, value in messages:
+            if kind == "progress":
+                context.window_manager.progress_update(int(100 * value[0]))
+                self._show(context, value[1])
+        final = outcome(messages)
+        if final is None:
+            return {"PASS_THROUGH"}
+        self._end_ui(context)
+        return self._finish(context, job, final)
+
+    def cancel(self, context):  # Blender ends the modal operator itself (a file is loaded, say)
+        self._job.cancel()
+        self._end_ui(context)
+
+    def _show(self, context, stage: str) -> None:
+        line = f"Reconstructing '{self._job.name}': {stage} (Esc to cancel)"
+        context.workspace.status_text_set(line)
+        if context.area is not None:
+            context.area.header_text_set(line)
+
+    def _end_ui(self, context) -> None:
+        wm = context.window_manager
+        if getattr(self, "_timer", None) is not None:
+            wm.event_timer_remove(self._timer)
+            self._timer = None
+        wm.progress_end()
+        context.workspace.status_text_set(None)
+        if context.area is not None:
+            context.area.header_text_set(None)
+
+    def _finish(self, context, job: Job, final) -> set:
+        kind, value = final
+        if kind == "cancelled":
+            self.report({"WARNING"}, f"Reconstruction of '{job.name}' cancelled, nothing was built")
+            return {"CANCELLED"}
+        if kind == "error":
+            self.report({"ERROR"}, f"Cannot reconstruct '{job.name}': {value}")
+            return {"CANCELLED"}
+        scene, info = value
+        if not scene.walls:
+            self.report({"ERROR"}, f"Cannot reconstruct '{job.name}': the network found no walls in "
+                                   f"{info['points']:,} points (are these the right weights for this scan?)")
+            return {"CANCELLED"}
+        try:
+            collection, text = apply_scene(context, scene, name=job.name)
+        except Exception as exc:  # noqa: BLE001 - build_room left the scene as it was
+            self.report({"ERROR"}, f"Cannot build the room of '{job.name}': {one_line(exc)}")
+            return {"CANCELLED"}
+        for warning in info["warnings"][:MAX_REPORTED_WARNINGS]:
+            self.report({"WARNING"}, f"{job.name}: {warning}")
+        self.report({"INFO"}, f"Reconstructed '{collection.name}' ({len(scene.walls)} walls, {len(scene.doors)} "
+                              f"doors, {len(scene.windows)} windows; script '{text.name}') | {format_timings(info)}")
+        return {"FINISHED"}
+
+
+_CLASSES = (SCENESCRIPT_PG_reconstruct, SCENESCRIPT_OT_reconstruct)
+
+
+def register():
+    for cls in _CLASSES:
+        bpy.utils.register_class(cls)
+    bpy.types.Scene.scenescript_reconstruct = PointerProperty(type=SCENESCRIPT_PG_reconstruct)
+
+
+def unregister():
+    del bpy.types.Scene.scenescript_reconstruct
+    for cls in reversed(_CLASSES):
+        bpy.utils.unregister_class(cls)
