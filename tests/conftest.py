@@ -21,3 +21,11 @@ if "bpy" in sys.modules:
 USER_RESOURCES = tempfile.mkdtemp(prefix="scenescript-blender-user-")
 os.environ["BLENDER_USER_RESOURCES"] = USER_RESOURCES
 atexit.register(shutil.rmtree, USER_RESOURCES, ignore_errors=True)
+
+# The real scans live in shared/ beside the repository (SCENESCRIPT_SAMPLES overrides).
+# Their tests skip on a machine without them, but CI always has them: there a missing
+# folder is a broken set-up, not a reason to skip.
+_SAMPLES = os.environ.get("SCENESCRIPT_SAMPLES") or os.path.join(
+    os.path.dirname(os.path.abspath(__file__)), "..", "..", "shared", "samples", "real")
+if os.environ.get("CI") and not os.path.isdir(_SAMPLES):
+    raise RuntimeError(f"CI: the real sample scans are missing ({os.path.normpath(_SAMPLES)})")

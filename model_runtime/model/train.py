@@ -365,7 +365,7 @@ def _one_step(step_module, optimizer, scaler, amp_dtype, batch, recipe: Recipe, 
         scaler.update()
     else:
         optimizer.step()
-    numbers = torch.tensor([float(loss), parts["command"], parts["bins"], parts["fracs"]], dtype=torch.float64)
+    numbers = torch.tensor([loss.item(), parts["command"], parts["bins"], parts["fracs"]], dtype=torch.float64)
     if dist.world > 1:  # log the mean over processes (the gradients already are)
         import torch.distributed as tdist
 

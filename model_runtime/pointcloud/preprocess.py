@@ -14,6 +14,7 @@ import numpy as np
 
 from .cloud import PointCloud, make_cloud
 from .frame import Frame, estimate_frame, invert_rigid
+from .knn import knn_distances, knn_grid as _knn_grid  # noqa: F401  (_knn_grid: the numpy path, for tests)
 
 VOXEL_SIZE = 0.04  # m: the thesis's choice
 _KEY_BITS = 21  # voxel indices packed into one int64 key: ±2^20 voxels per axis (±41 km at 4 cm)
@@ -50,85 +51,47 @@ def voxelize(xyz: np.ndarray, voxel_size: float = VOXEL_SIZE):
     return means, counts.astype(np.int32), coords[first].astype(np.int32)
 
 
-def knn_distances(xyz: np.ndarray, k: int) -> np.ndarray:
-    """(N, k) distances from each point to its k nearest other points (exact)."""
-    xyz = np.asarray(xyz, dtype=np.float64)
-    k = min(k, len(xyz) - 1)
-    if k < 1:
-        return np.zeros((len(xyz), 0))
-    try:
-        from scipy.spatial import cKDTree  # fast where installed; the numpy path below is exact too
-    except ImportError:
-        return _knn_grid(xyz, k)
-    return cKDTree(xyz).query(xyz, k + 1)[0][:, 1:]
+def statistical_inliers(xyz: np.ndarray, k: int = 16, std_ratio: float = 2.0, *,
+                        backend: str = "numpy") -> np.ndarray:
+    """Boolean mask of the points kept by statistical outlier removal, PCL's definition:
+    d_i = mean distance from point i to its k nearest other points; keep d_i ≤ mean(d) +
+    std_ratio × std(d) (sample std, ddof=1).
 
+    backend 'numpy' (exact kNN, numpy alone or scipy's cKDTree), 'open3d' (its
+    remove_statistical_outlier; see open3d_backend for how it differs) or 'auto'."""
+    if choose_backend(backend) == "open3d":
+        from .open3d_backend import statistical_inliers_open3d
 
-def _knn_brute(queries: np.ndarray, xyz: np.ndarray, k: int) -> np.ndarray:
-    out = np.empty((len(queries), k))
-    chunk = max(1, 2_000_000 // len(xyz))  # bounded temporary arrays
-    squared = (xyz**2).sum(axis=1)
-    for start in range(0, len(queries), chunk):
-        q = queries[start : start + chunk]
-        d2 = np.maximum((q**2).sum(axis=1)[:, None] - 2 * q @ xyz.T + squared[None, :], 0.0)
-        out[start : start + chunk] = np.sqrt(np.sort(np.partition(d2, k, axis=1)[:, : k + 1], axis=1)[:, 1:])  # [0] is the point itself
-    return out
-
-
-def _knn_grid(xyz: np.ndarray, k: int) -> np.ndarray:
-    """Exact kNN in numpy: search the 27 cells around each cell; points whose k-th
-    neighbour lies beyond one cell (isolated points) are searched against all points."""
-    n = len(xyz)
-    if n <= 2048:
-        return _knn_brute(xyz, xyz, k)
-    lo = xyz.min(axis=0)
-    size = 0.01
-    while True:  # the smallest cell in which a typical point has about k/2 companions
-        cells = np.floor((xyz - lo) / size).astype(np.int64)
-        keys = (cells[:, 0] << 42) | (cells[:, 1] << 21) | cells[:, 2]
-        if cells.max() < (1 << 21):
-            counts = np.unique(keys, return_counts=True)[1].astype(np.float64)
-            if (counts @ counts) / n >= k / 2 or size > 1e4:  # occupancy seen by the average point
-                break
-        size *= 1.5
-    order = np.lexsort(cells.T[::-1])
-    cells, points = cells[order], xyz[order]
-    unique, starts = np.unique(cells, axis=0, return_index=True)
-    ends = np.append(starts[1:], n)
-    where = {tuple(c): i for i, c in enumerate(unique.tolist())}
-    offsets = [(a, b, c) for a in (-1, 0, 1) for b in (-1, 0, 1) for c in (-1, 0, 1)]
-    result = np.empty((n, k))
-    for i, cell in enumerate(unique.tolist()):
-        near = [where.get((cell[0] + a, cell[1] + b, cell[2] + c)) for a, b, c in offsets]
-        index = np.concatenate([np.arange(starts[j], ends[j]) for j in near if j is not None])
-        own = points[starts[i] : ends[i]]
-        d2 = ((own[:, None, :] - points[index][None, :, :]) ** 2).sum(-1)
-        kk = min(k + 1, d2.shape[1])
-        nearest = np.sqrt(np.sort(np.partition(d2, kk - 1, axis=1)[:, :kk], axis=1))[:, 1:]
-        row = np.full((len(own), k), np.inf)
-        row[:, : nearest.shape[1]] = nearest
-        result[starts[i] : ends[i]] = row
-    unsure = np.flatnonzero(result[:, -1] > size)  # a nearer point may lie outside the 27 cells
-    if len(unsure):
-        result[unsure] = _knn_brute(points[unsure], points, k)
-    out = np.empty_like(result)
-    out[order] = result
-    return out
-
-
-def statistical_inliers(xyz: np.ndarray, k: int = 16, std_ratio: float = 2.0) -> np.ndarray:
-    """Boolean mask of points whose mean distance to their k nearest neighbours is at most
-    mean + std_ratio × std of that distance over the cloud (PCL/Open3D's definition)."""
+        return statistical_inliers_open3d(xyz, k, std_ratio)
     if len(xyz) <= k:
         return np.ones(len(xyz), dtype=bool)
     mean_distance = knn_distances(xyz, k).mean(axis=1)
-    limit = mean_distance.mean() + std_ratio * mean_distance.std()
+    limit = mean_distance.mean() + std_ratio * mean_distance.std(ddof=1)
     return mean_distance <= limit
+
+
+def choose_backend(backend: str) -> str:
+    """'numpy' or 'open3d' for a requested backend ('auto' takes open3d where it imports)."""
+    if backend not in ("auto", "numpy", "open3d"):
+        raise ValueError(f"backend must be 'auto', 'numpy' or 'open3d', not {backend!r}")
+    if backend == "numpy":
+        return backend
+    from .open3d_backend import open3d_available
+
+    if open3d_available():
+        return "open3d"
+    if backend == "open3d":
+        raise ImportError("backend='open3d' needs the optional library open3d: pip install open3d-cpu")
+    return "numpy"
 
 
 def preprocess(cloud, *, voxel_size: float = VOXEL_SIZE, remove_outliers: bool = False,
                outlier_neighbors: int = 16, outlier_std_ratio: float = 2.0,
-               canonical: bool = True, up: str = "auto") -> Prepared:
-    """A cloud (PointCloud or (N,3) array) → voxels in the canonical frame + the transforms."""
+               canonical: bool = True, up: str = "auto", backend: str = "auto") -> Prepared:
+    """A cloud (PointCloud or (N,3) array) → voxels in the canonical frame + the transforms.
+
+    backend ('auto', 'numpy', 'open3d') chooses who removes the outliers; the voxels are
+    always numpy's, so that their indices do not depend on what is installed."""
     if not isinstance(cloud, PointCloud):
         cloud = make_cloud("array", np.asarray(cloud))  # drops NaN/inf, refuses empty
     else:
@@ -138,7 +101,7 @@ def preprocess(cloud, *, voxel_size: float = VOXEL_SIZE, remove_outliers: bool =
             cloud.warnings.append(f"{int(np.count_nonzero(~valid))} rows with NaN/inf dropped")
     notes = list(cloud.warnings)
     if remove_outliers and len(cloud) > outlier_neighbors:
-        keep = statistical_inliers(cloud.xyz, outlier_neighbors, outlier_std_ratio)
+        keep = statistical_inliers(cloud.xyz, outlier_neighbors, outlier_std_ratio, backend=backend)
         if not keep.all():
             notes.append(f"{int(np.count_nonzero(~keep))} statistical outliers removed")
             cloud = cloud.subset(keep)
