@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import importlib
 import math
+from pathlib import Path
 
 import bmesh
 import bpy
@@ -21,18 +22,7 @@ from model_runtime import geometry, language
 
 # The issue's example, closed into two rooms: wall 1 at x=3.5 and wall 5 at x=3.66
 # (the neighbour room's wall), door 1000 through both, a window in wall 0.
-ISSUE_ROOMS = """\
-make_wall, id=0, a_x=-2.0, a_y=4.0, a_z=0.0, b_x=3.5, b_y=4.0, b_z=0.0, height=2.8, thickness=0.0
-make_wall, id=1, a_x=3.5, a_y=4.0, a_z=0.0, b_x=3.5, b_y=0.1, b_z=0.0, height=2.8, thickness=0.0
-make_wall, id=2, a_x=3.5, a_y=0.1, a_z=0.0, b_x=-2.0, b_y=0.1, b_z=0.0, height=2.8, thickness=0.0
-make_wall, id=3, a_x=-2.0, a_y=0.1, a_z=0.0, b_x=-2.0, b_y=4.0, b_z=0.0, height=2.8, thickness=0.0
-make_wall, id=4, a_x=3.66, a_y=4.0, a_z=0.0, b_x=7.0, b_y=4.0, b_z=0.0, height=2.8, thickness=0.0
-make_wall, id=5, a_x=3.66, a_y=0.1, a_z=0.0, b_x=3.66, b_y=4.0, b_z=0.0, height=2.8, thickness=0.0
-make_wall, id=6, a_x=7.0, a_y=0.1, a_z=0.0, b_x=3.66, b_y=0.1, b_z=0.0, height=2.8, thickness=0.0
-make_wall, id=7, a_x=7.0, a_y=4.0, a_z=0.0, b_x=7.0, b_y=0.1, b_z=0.0, height=2.8, thickness=0.0
-make_door, id=1000, wall0_id=1, wall1_id=5, position_x=3.58, position_y=2.2, position_z=1.0, width=0.9, height=2.0
-make_window, id=2000, wall0_id=0, wall1_id=-1, position_x=1.2, position_y=4.0, position_z=1.5, width=1.4, height=1.2
-"""
+ISSUE_ROOMS = (Path(__file__).resolve().parents[1] / "data" / "two_rooms.txt").read_text()
 WITH_BOX = ISSUE_ROOMS + ("make_bbox, id=3000, class=sofa, position_x=0.5, position_y=2.0, position_z=0.4, "
                           "angle_z=0.3, scale_x=1.8, scale_y=0.8, scale_z=0.8\n")
 THICKNESS = 0.1

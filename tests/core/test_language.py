@@ -6,6 +6,7 @@ import json
 import math
 import random
 import struct
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -16,18 +17,7 @@ from model_runtime.language import BBox, Door, LineError, Scene, ScriptError, Wa
 # Two rooms side by side (the issue's example): wall 1 at x=3.5, wall 5 at x=3.66, the
 # door 1000 passes through both; the window 2000 is on wall 0 only. Walls are written
 # clockwise, as the dataset writes them.
-TWO_ROOMS = """\
-make_wall, id=0, a_x=-2.0, a_y=4.0, a_z=0.0, b_x=3.5, b_y=4.0, b_z=0.0, height=2.8, thickness=0.0
-make_wall, id=1, a_x=3.5, a_y=4.0, a_z=0.0, b_x=3.5, b_y=0.1, b_z=0.0, height=2.8, thickness=0.0
-make_wall, id=2, a_x=3.5, a_y=0.1, a_z=0.0, b_x=-2.0, b_y=0.1, b_z=0.0, height=2.8, thickness=0.0
-make_wall, id=3, a_x=-2.0, a_y=0.1, a_z=0.0, b_x=-2.0, b_y=4.0, b_z=0.0, height=2.8, thickness=0.0
-make_wall, id=4, a_x=3.66, a_y=4.0, a_z=0.0, b_x=7.0, b_y=4.0, b_z=0.0, height=2.8, thickness=0.0
-make_wall, id=5, a_x=3.66, a_y=0.1, a_z=0.0, b_x=3.66, b_y=4.0, b_z=0.0, height=2.8, thickness=0.0
-make_wall, id=6, a_x=7.0, a_y=4.0, a_z=0.0, b_x=7.0, b_y=0.1, b_z=0.0, height=2.8, thickness=0.0
-make_wall, id=7, a_x=7.0, a_y=0.1, a_z=0.0, b_x=3.66, b_y=0.1, b_z=0.0, height=2.8, thickness=0.0
-make_door, id=1000, wall0_id=1, wall1_id=5, position_x=3.58, position_y=2.2, position_z=1.0, width=0.9, height=2.0
-make_window, id=2000, wall0_id=0, wall1_id=-1, position_x=1.2, position_y=4.0, position_z=1.5, width=1.4, height=1.2
-"""
+TWO_ROOMS = (Path(__file__).resolve().parents[1] / "data" / "two_rooms.txt").read_text()
 
 WALL0 = TWO_ROOMS.splitlines()[0]
 WALL1 = TWO_ROOMS.splitlines()[1]
