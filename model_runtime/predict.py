@@ -20,6 +20,7 @@ import numpy as np
 
 from . import language
 from .pointcloud import CloudReadError, PointCloud, cloud_extension, preprocess, read_cloud
+from .pointcloud.readers import add_reader_arguments, reader_options
 
 DEFAULT_WEIGHTS = Path(__file__).parent / "weights" / "scenescript_small.npz"
 BACKENDS = ("numpy", "torch")
@@ -70,13 +71,14 @@ class Backend:
 
 
 def predict_scan(path_or_cloud, *, weights=None, backend: str = "numpy", max_len: int | None = None,
-                 timings: dict | None = None, up: str = "auto", progress=None):
+                 timings: dict | None = None, up: str = "auto", progress=None,
+                 reader_options: dict | None = None):
     """A scan (a file path, a PointCloud or an (N, 3) array) → (Scene in the scan's frame, info).
 
     `weights`: an .npz path (the shipped one when None) or a loaded `Backend` (reused
     across scans; `backend` is then ignored). `timings` (a dict) receives the seconds
-    per stage. `progress(fraction, message)`, if given, is called after each stage and
-    each decoded line; returning False (or raising Cancelled) stops the prediction with
+    per stage; `reader_options` go to `read_cloud` (e.g. the Aria thresholds).
+    `progress(fraction, message)`, if given, is called after each stage and each decoded line; returning False (or raising Cancelled) stops the prediction with
     Cancelled. Raises ValueError (CloudReadError for unreadable scans) with a one-line message."""
     from .model.features import voxel_input
     from .postprocess import lines_to_scan_scene
@@ -99,7 +101,7 @@ def predict_scan(path_or_cloud, *, weights=None, backend: str = "numpy", max_len
     model = weights if isinstance(weights, Backend) else Backend(weights, backend)
     clock = time.perf_counter()  # loading the weights is not the scan's time
     if isinstance(path_or_cloud, (str, Path)):
-        cloud = read_cloud(path_or_cloud)
+        cloud = read_cloud(path_or_cloud, **(reader_options or {}))
     elif isinstance(path_or_cloud, PointCloud):
         cloud = path_or_cloud
     else:
@@ -144,6 +146,7 @@ def add_arguments(parser) -> None:
     parser.add_argument("--weights", type=Path, default=None, help=f"an .npz of weights (default {DEFAULT_WEIGHTS})")
     parser.add_argument("--max-len", type=int, default=None, help="most decoder steps (default: the model's)")
     parser.add_argument("--up", default="auto", help="the scan's up axis: auto, z, y, x, -z, -y, -x")
+    add_reader_arguments(parser)
 
 
 def find_scans(paths: list[Path]) -> list[tuple[Path, str]]:
@@ -198,7 +201,8 @@ def run(args) -> int:
     failed = 0
     for path, name in scans:
         try:
-            scene, info = predict_scan(path, weights=backend, max_len=args.max_len, up=args.up)
+            scene, info = predict_scan(path, weights=backend, max_len=args.max_len, up=args.up,
+                                       reader_options=reader_options(args))
             target = args.out if single_file else args.out / f"{name}.txt"
             target.write_text(language.format(scene), encoding="utf-8")
         except (OSError, ValueError, MemoryError) as exc:  # CloudReadError is a ValueError

@@ -22,6 +22,7 @@ import bpy
 from mathutils import Vector
 
 from model_runtime import language, predict
+from model_runtime.pointcloud.readers import add_reader_arguments, reader_flags, reader_options
 
 from . import build, export
 
@@ -79,6 +80,7 @@ def build_parser() -> argparse.ArgumentParser:
     reconstruct_command.add_argument("--weights", metavar="W.npz",
                                      help=f"trained weights (default: {predict.DEFAULT_WEIGHTS.name}, shipped)")
     reconstruct_command.add_argument("--up", default="auto", help="the scans' up axis: auto, z, y, x, -z, -y, -x")
+    add_reader_arguments(reconstruct_command)
     reconstruct_command.add_argument("--jobs", type=_at_least_one, default=1, metavar="N",
                                      help="reconstruct N scans at once, each in its own process (default: 1)")
     return parser
@@ -325,7 +327,7 @@ def reconstruct_one(args, scan: Path, name: str, output: Path, made_folders: lis
     load_s = time.perf_counter() - started
     try:
         started = time.perf_counter()
-        cloud = read_cloud(scan)
+        cloud = read_cloud(scan, **reader_options(args))
         read_s = time.perf_counter() - started
         scene, info = predict.predict_scan(cloud, weights=backend, up=args.up, timings=timings)
     except predict.CloudReadError as exc:  # names the file already
@@ -414,7 +416,7 @@ def _own_command() -> list[str] | None:
 
 def _reconstruct_in_processes(args, targets, command: list[str]) -> list[tuple[Path, str]]:
     """Each scan in its own process (a fresh Blender each), at most --jobs at once."""
-    options = ["--backend", args.backend, "--up", args.up, "--thickness", repr(args.thickness)]
+    options = ["--backend", args.backend, "--up", args.up, "--thickness", repr(args.thickness), *reader_flags(args)]
     if args.ceiling:
         options.append("--ceiling")
     if args.weights:

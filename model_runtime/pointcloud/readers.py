@@ -56,3 +56,25 @@ def read_cloud(path, **options) -> PointCloud:
         raise CloudReadError(path, "not enough memory to read it") from None
     except (OSError, ValueError, UnicodeError) as error:  # a reader's blind spot stays one line
         raise CloudReadError(path, f"cannot read it ({type(error).__name__}: {error})") from None
+
+
+# The command lines' reader options, defined once for `predict` and `reconstruct`.
+
+def add_reader_arguments(parser) -> None:
+    from .aria import MAX_DIST_STD, MAX_INV_DIST_STD
+
+    parser.add_argument("--max-inv-dist-std", type=float, default=MAX_INV_DIST_STD, metavar="V",
+                        help=f"Aria semi-dense CSV: keep points with inv_dist_std <= V (default {MAX_INV_DIST_STD}, "
+                             "SceneScript's)")
+    parser.add_argument("--max-dist-std", type=float, default=MAX_DIST_STD, metavar="V",
+                        help=f"Aria semi-dense CSV: keep points with dist_std <= V (default {MAX_DIST_STD})")
+
+
+def reader_options(args) -> dict:
+    """What `add_reader_arguments` parsed, as keyword arguments for `read_cloud`."""
+    return {"max_inv_dist_std": args.max_inv_dist_std, "max_dist_std": args.max_dist_std}
+
+
+def reader_flags(args) -> list[str]:
+    """The same options as command-line flags, for a child process."""
+    return ["--max-inv-dist-std", repr(args.max_inv_dist_std), "--max-dist-std", repr(args.max_dist_std)]

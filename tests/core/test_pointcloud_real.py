@@ -38,3 +38,17 @@ def test_aria_semidense_with_far_outliers():
     prepared = preprocess(loose)
     assert prepared.frame.up == "z" and -1.6 < prepared.frame.floor < -1.4
     assert 30 < abs(math.degrees(prepared.frame.yaw)) < 45  # long walls at about 45° to the axes
+
+
+def test_command_line_reader_options_reach_the_aria_reader():
+    import argparse
+
+    from model_runtime.pointcloud.readers import add_reader_arguments, reader_flags, reader_options
+
+    parser = argparse.ArgumentParser()
+    add_reader_arguments(parser)
+    default = parser.parse_args([])
+    loose = parser.parse_args(["--max-inv-dist-std", "0.005", "--max-dist-std", "0.05"])
+    assert len(read_cloud(ARIA, **reader_options(default))) == 15_400  # SceneScript's thresholds
+    assert len(read_cloud(ARIA, **reader_options(loose))) == 51_201  # SOURCES.md's looser ones (with <=)
+    assert parser.parse_args(reader_flags(loose)) == loose  # what --jobs hands to its child processes
