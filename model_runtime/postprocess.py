@@ -28,8 +28,8 @@ from .model.features import network_to_canonical_matrix
 MIN_WALL = 0.2  # m: a shorter wall is noise, not a wall
 MIN_OPENING = 0.1  # m: narrower or lower than this is no door or window
 CORNER_SNAP = 0.10  # m: wall ends closer than this become one corner
-DUPLICATE_TOL = 0.10  # m: entities closer than this in every coordinate are one entity
-DUPLICATE_HEIGHT_TOL = 0.20  # m
+DUPLICATE_TOL = 0.10  # m: walls whose ends (or openings whose centres) are this close are one entity
+DUPLICATE_SIZE_TOL = 0.20  # m: openings this close in width and height (and in place) are one
 
 
 @dataclass
@@ -55,13 +55,14 @@ def _wall_length(w: Wall) -> float:
 def _same_wall(w: Wall, v: Wall) -> bool:
     a, b, c, d = (np.array(p[:2]) for p in (w.a, w.b, v.a, v.b))
     ends = min(max(np.hypot(*(a - c)), np.hypot(*(b - d))), max(np.hypot(*(a - d)), np.hypot(*(b - c))))
-    return (ends <= DUPLICATE_TOL and abs(geometry.wall_base(w) - geometry.wall_base(v)) <= DUPLICATE_TOL
-            and abs(w.height - v.height) <= DUPLICATE_HEIGHT_TOL)
+    # Two walls on one footprint are one wall whatever their heights: a room has no
+    # stacked walls, and keeping both would give one wall two slabs in one place.
+    return ends <= DUPLICATE_TOL and abs(geometry.wall_base(w) - geometry.wall_base(v)) <= DUPLICATE_TOL
 
 
 def _same_opening(o, p) -> bool:
     return (type(o) is type(p) and math.dist(o.position, p.position) <= DUPLICATE_TOL
-            and abs(o.width - p.width) <= DUPLICATE_HEIGHT_TOL and abs(o.height - p.height) <= DUPLICATE_HEIGHT_TOL)
+            and abs(o.width - p.width) <= DUPLICATE_SIZE_TOL and abs(o.height - p.height) <= DUPLICATE_SIZE_TOL)
 
 
 def _without_duplicates(items: list, same) -> list:
@@ -98,8 +99,10 @@ def clean_scene(scene: Scene) -> tuple[Scene, CleanReport]:
     unique_walls = _without_duplicates(walls, _same_wall)
     report.duplicates += len(walls) - len(unique_walls)
     walls, report.snapped_corners = snap_corners(unique_walls)
-    kept = [w for w in walls if _wall_length(w) >= MIN_WALL]
-    report.degenerate += len(walls) - len(kept)
+    snapped = _without_duplicates(walls, _same_wall)  # snapping can make two walls one
+    report.duplicates += len(walls) - len(snapped)
+    kept = [w for w in snapped if _wall_length(w) >= MIN_WALL]
+    report.degenerate += len(snapped) - len(kept)
     walls = [replace(w, id=i) for i, w in enumerate(kept)]  # ids 0… without gaps, before openings name them
 
     unique_openings = _without_duplicates(openings, _same_opening)

@@ -206,3 +206,15 @@ def test_network_to_scan_drops_a_tilt_and_turns_y_up_scans_z_up():
     y_up[:3, :3] = [[1, 0, 0], [0, 0, 1], [0, -1, 0]]  # canonical → a y-up scan
     matrix, dropped = network_to_scan(y_up, up="y")
     assert dropped == pytest.approx(0.0, abs=1e-9) and np.allclose(matrix, network_to_canonical_matrix())
+
+
+def test_clean_scene_merges_walls_on_one_footprint_whatever_their_heights():
+    from model_runtime.language import Scene, Wall
+    from model_runtime.postprocess import clean_scene
+
+    walls = [Wall(0, (0.0, 0.0, 0.0), (4.0, 0.0, 0.0), 2.99), Wall(1, (4.0, 0.0, 0.0), (4.0, 3.0, 0.0), 2.7),
+             Wall(2, (0.03, 0.02, 0.0), (4.0, 0.05, 0.0), 2.74),  # the same wall, written again lower
+             Wall(3, (4.06, 3.0, 0.0), (4.04, 0.0, 0.0), 2.7)]  # wall 1 again, reversed, apart by 5 cm
+    cleaned, report = clean_scene(Scene(walls=walls))
+    assert len(cleaned.walls) == 2 and report.duplicates == 2
+    assert cleaned.walls[0].height == 2.99  # the network's first writing wins
