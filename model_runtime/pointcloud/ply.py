@@ -1,8 +1,9 @@
 """PLY reader: ASCII, binary little and big endian; float or double coordinates;
 colours as uchar or float; other elements (faces, edges) are skipped.
 
-Binary vertices are read with one `np.fromfile` into a structured array (one copy of
-the data) and cast column by column into the float32 result (the second copy).
+Binary vertices are read a block at a time (`np.fromfile` into a structured array of
+_BLOCK_VERTICES) and cast column by column into the preallocated float32 result, so
+that a 20-million-point file never exists twice in memory.
 """
 
 from __future__ import annotations
@@ -24,6 +25,7 @@ _TYPES = {
 _COLOR_NAMES = (("red", "r", "diffuse_red"), ("green", "g", "diffuse_green"), ("blue", "b", "diffuse_blue"))
 _CONFIDENCE_NAMES = ("confidence", "quality", "scalar_confidence")
 MAX_HEADER_BYTES = 1 << 20
+_BLOCK_VERTICES = 1 << 20  # binary vertices read at a time (15 MB for xyz + rgb)
 
 
 @dataclass
@@ -87,21 +89,24 @@ def _pick(names, candidates):
     return next((c for c in candidates if c in names), None)
 
 
-def _cloud(path, columns, names, count_note):
-    """Fill the float32 outputs straight from the (structured or plain) columns."""
-    n = len(columns["x"])
+def _cloud(path, blocks, n: int, types: dict, count_note):
+    """Fill the float32 outputs straight from blocks of (structured or plain) columns:
+    `blocks` yields (first row, {name: column}); `types` maps each name to its type."""
+    names = list(types)
     xyz = np.empty((n, 3), dtype=np.float32)
-    for i, axis in enumerate("xyz"):
-        xyz[:, i] = columns[axis]
-    colors = confidence = None
     rgb = [_pick(names, c) for c in _COLOR_NAMES]
-    if None not in rgb:
-        colors = np.empty((n, 3), dtype=columns[rgb[0]].dtype)
-        for i, name in enumerate(rgb):
-            colors[:, i] = columns[name]
+    colors = None if None in rgb else np.empty((n, 3), dtype=np.dtype(types[rgb[0]]).type)
     conf = _pick(names, _CONFIDENCE_NAMES)
-    if conf is not None:
-        confidence = columns[conf]
+    confidence = None if conf is None else np.empty(n, dtype=np.dtype(types[conf]).type)
+    for start, columns in blocks:
+        rows = slice(start, start + len(columns["x"]))
+        for i, axis in enumerate("xyz"):
+            xyz[rows, i] = columns[axis]
+        if colors is not None:
+            for i, name in enumerate(rgb):
+                colors[rows, i] = columns[name]
+        if confidence is not None:
+            confidence[rows] = columns[conf]
     return make_cloud(path, xyz, colors, confidence, count_note)
 
 
@@ -139,8 +144,8 @@ def _read_ascii(path, f, elements, vertex):
     rows, notes = parse_numbers(path, block, len(names))
     if len(rows) < vertex.count:
         raise CloudReadError(path, f"header says {vertex.count} vertices but the body holds {len(rows)} rows")
-    columns = {name: rows[:, i] for i, name in enumerate(names)}
-    return _cloud(path, columns, names, notes)
+    columns = {name: rows[:vertex.count, i] for i, name in enumerate(names)}
+    return _cloud(path, [(0, columns)], vertex.count, {name: rows.dtype for name in names}, notes)
 
 
 def read_ply(path, **options) -> PointCloud:
@@ -166,5 +171,14 @@ def read_ply(path, **options) -> PointCloud:
             raise CloudReadError(
                 path, f"truncated: header says {vertex.count} vertices ({vertex.count * dtype.itemsize} bytes) "
                 f"but only {max(available, 0)} bytes follow the header")
-        table = np.fromfile(f, dtype=dtype, count=vertex.count, offset=offset - body_start)
-    return _cloud(path, table, list(dtype.names), [])
+        f.seek(offset)
+
+        def blocks():
+            for start in range(0, vertex.count, _BLOCK_VERTICES):
+                count = min(_BLOCK_VERTICES, vertex.count - start)
+                table = np.fromfile(f, dtype=dtype, count=count)
+                if len(table) < count:  # the file shrank after its size was checked
+                    raise CloudReadError(path, f"truncated: the body ends after {start + len(table)} vertices")
+                yield start, table
+
+        return _cloud(path, blocks(), vertex.count, {name: dtype[name] for name in dtype.names}, [])

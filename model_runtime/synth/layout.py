@@ -440,7 +440,7 @@ def _try_layout(rng, difficulty: str) -> Layout:
 def _inside(poly: np.ndarray, pts: np.ndarray) -> np.ndarray:
     """Point-in-polygon (even-odd) for many points."""
     x, y = poly[:, 0], poly[:, 1]
-    x2, y2 = np.roll(x, -1), np.roll(y, -1)
+    x2, y2 = np.concatenate((x[1:], x[:1])), np.concatenate((y[1:], y[:1]))  # np.roll(·, -1), cheaper
     px, py = pts[:, :1], pts[:, 1:2]
     crosses = (y > py) != (y2 > py)
     with np.errstate(divide="ignore", invalid="ignore"):

@@ -25,6 +25,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from functools import cached_property
 
 import numpy as np
 
@@ -48,28 +49,52 @@ class Patch:
     weight: float  # texture: how many points per m² (relative)
     is_rect: bool = True
 
-    @property
+    # A patch is sampled once per batch, so its geometry is computed once (patches are
+    # not changed after they are made).
+    @cached_property
     def area(self) -> float:
         x, y = self.outline[:, 0], self.outline[:, 1]
         full = 0.5 * abs(float(np.dot(x, np.roll(y, -1)) - np.dot(y, np.roll(x, -1))))
         return max(full - sum((s1 - s0) * (t1 - t0) for s0, s1, t0, t1 in self.holes), 0.0)
 
+    @cached_property
+    def bounds(self) -> tuple[np.ndarray, np.ndarray]:
+        return self.outline.min(axis=0), self.outline.max(axis=0)
+
     def edges(self) -> np.ndarray:
         """(E, 4) edges p0→p1 with the patch on their left: the outline and the holes' rims."""
+        return self._edge_table[0]
+
+    @cached_property
+    def _edge_table(self):
+        """edges (E, 4), their vectors (E, 2), lengths (E,), unit normals into the patch
+        (E, 2) and the cumulative distribution of picking an edge by length (what
+        `rng.choice(E, p=lengths / total)` uses)."""
         ring = [np.concatenate([self.outline, np.roll(self.outline, -1, axis=0)], axis=1)]
         for s0, s1, t0, t1 in self.holes:  # clockwise, so that the wall is on the left
             c = np.array([[s0, t0], [s0, t1], [s1, t1], [s1, t0]])
             ring.append(np.concatenate([c, np.roll(c, -1, axis=0)], axis=1))
-        return np.concatenate(ring)
+        edges = np.concatenate(ring)
+        d = edges[:, 2:] - edges[:, :2]
+        lengths = np.hypot(d[:, 0], d[:, 1])
+        inward = np.stack([-d[:, 1], d[:, 0]], axis=1) / lengths[:, None]
+        cdf = (lengths / lengths.sum()).cumsum()
+        cdf /= cdf[-1]
+        return edges, d, lengths, inward, cdf
+
+    @property
+    def perimeter(self) -> float:
+        return float(self._edge_table[2].sum())
 
     def contains(self, st: np.ndarray) -> np.ndarray:
+        s, t = st[:, 0], st[:, 1]
         if self.is_rect:
-            lo, hi = self.outline.min(axis=0), self.outline.max(axis=0)
-            ok = (st >= lo).all(axis=1) & (st <= hi).all(axis=1)
+            lo, hi = self.bounds
+            ok = (s >= lo[0]) & (s <= hi[0]) & (t >= lo[1]) & (t <= hi[1])
         else:
             ok = _inside(self.outline, st)
         for s0, s1, t0, t1 in self.holes:
-            ok &= ~((st[:, 0] > s0) & (st[:, 0] < s1) & (st[:, 1] > t0) & (st[:, 1] < t1))
+            ok &= ~((s > s0) & (s < s1) & (t > t0) & (t < t1))
         return ok
 
     def to_world(self, st: np.ndarray) -> np.ndarray:
@@ -218,18 +243,17 @@ def sample_patch(patch: Patch, n_face: int, n_edge: int, band: float, rng) -> np
     """Points on a patch: `n_face` uniform, `n_edge` in a band along its edges."""
     out = []
     if n_face > 0:
-        lo, hi = patch.outline.min(axis=0), patch.outline.max(axis=0)
+        lo, hi = patch.bounds
         box_area = float(np.prod(hi - lo))
         tries = int(n_face * box_area / max(patch.area, 1e-6) * 1.2) + 8
         st = rng.uniform(lo, hi, (min(tries, 20 * n_face + 8), 2))
         out.append(st[patch.contains(st)][:n_face])
     if n_edge > 0:
-        edges = patch.edges()
-        d = edges[:, 2:] - edges[:, :2]
-        lengths = np.hypot(d[:, 0], d[:, 1])
-        pick = rng.choice(len(edges), size=int(n_edge * 1.3) + 4, p=lengths / lengths.sum())
-        inward = np.stack([-d[pick, 1], d[pick, 0]], axis=1) / lengths[pick, None]
-        st = edges[pick, :2] + d[pick] * rng.random((len(pick), 1)) + inward * rng.exponential(band, (len(pick), 1))
+        edges, d, _, inward, cdf = patch._edge_table
+        # = rng.choice(len(edges), size, p=lengths / lengths.sum()): the same draws and
+        # picks, without choice's checks of p on every call
+        pick = cdf.searchsorted(rng.random(int(n_edge * 1.3) + 4), side="right")
+        st = edges[pick, :2] + d[pick] * rng.random((len(pick), 1)) + inward[pick] * rng.exponential(band, (len(pick), 1))
         out.append(st[patch.contains(st)][:n_edge])
     st = np.concatenate(out) if out else np.zeros((0, 2))
     return patch.to_world(st)
@@ -281,9 +305,17 @@ def _hidden_by_box(cam: np.ndarray, pts: np.ndarray, box) -> np.ndarray:
     hidden = np.zeros(len(pts), bool)
     top, bottom = centre[2] + half[2], centre[2] - half[2]
     # A segment with both ends above the box (the usual case: the camera is at head
-    # height) cannot pass through it; test only the rest.
-    near = np.nonzero(pts[:, 2] < top)[0] if cam[2] >= top else np.nonzero(pts[:, 2] > bottom)[0] if cam[2] <= bottom \
-        else np.arange(len(pts))
+    # height) cannot pass through it, nor one with both ends beyond one side of the
+    # square around the box's footprint circle, widened by 1 cm so that rounding cannot
+    # matter (the test below says no for all of them); test only the rest.
+    could = pts[:, 2] < top if cam[2] >= top else pts[:, 2] > bottom if cam[2] <= bottom else np.ones(len(pts), bool)
+    reach = math.hypot(half[0], half[1]) + 0.01
+    for k in range(2):
+        if cam[k] < centre[k] - reach:
+            could &= pts[:, k] >= centre[k] - reach
+        elif cam[k] > centre[k] + reach:
+            could &= pts[:, k] <= centre[k] + reach
+    near = np.nonzero(could)[0]
     if len(near) == 0:
         return hidden
     c, s = math.cos(box.angle_z), math.sin(box.angle_z)
@@ -316,6 +348,12 @@ def _hidden_by_walls(cam: np.ndarray, pts: np.ndarray, polygon: np.ndarray) -> n
     return hidden
 
 
+def _norm(v: np.ndarray) -> np.ndarray:
+    """Row lengths of (N, 3): the very numbers np.linalg.norm(v, axis=1) gives, 2-3× faster."""
+    x, y, z = v[:, 0], v[:, 1], v[:, 2]
+    return np.sqrt(x * x + y * y + z * z)
+
+
 def _convex(poly: np.ndarray) -> bool:
     d = np.roll(poly, -1, axis=0) - poly
     cross = d[:, 0] * np.roll(d[:, 1], -1) - d[:, 1] * np.roll(d[:, 0], -1)
@@ -331,22 +369,27 @@ def observe(points: np.ndarray, normals: np.ndarray, rooms: np.ndarray, layout: 
     for r, room in enumerate(layout.rooms):
         mine = np.nonzero((rooms == r).any(axis=1))[0]
         concave = not _convex(room.polygon)
+        unseen = mine[~seen[mine]]  # a reveal belongs to two rooms: the first may have seen it
+        unseen_points = points[unseen]
         for cam in rng.permutation(cams[r]):
-            idx = mine[~seen[mine]]
-            if len(idx) == 0:
+            if len(unseen) == 0:
                 break
-            ray = points[idx] - cam
-            dist = np.linalg.norm(ray, axis=1)
-            ok = (np.einsum("ij,ij->i", ray, normals[idx]) < 0) & (dist < max_range) & (dist > 0.2)
-            idx = idx[ok]
-            hidden = np.zeros(len(idx), bool)
+            ray = unseen_points - cam
+            dist = _norm(ray)
+            ok = (np.einsum("ij,ij->i", ray, normals[unseen]) < 0) & (dist < max_range) & (dist > 0.2)
+            candidates = np.nonzero(ok)[0]
+            pts = unseen_points[candidates]
+            hidden = np.zeros(len(candidates), bool)
             for box in boxes_in[r]:
-                hidden |= _hidden_by_box(cam, points[idx], box)
+                hidden |= _hidden_by_box(cam, pts, box)
             if concave:
-                hidden |= _hidden_by_walls(cam, points[idx], room.polygon)
-            idx = idx[~hidden]
-            seen[idx] = True
-            cam_of[idx] = cam
+                hidden |= _hidden_by_walls(cam, pts, room.polygon)
+            now = candidates[~hidden]  # positions in `unseen` that this camera sees
+            seen[unseen[now]] = True
+            cam_of[unseen[now]] = cam
+            left = np.ones(len(unseen), bool)
+            left[now] = False
+            unseen, unseen_points = unseen[left], unseen_points[left]
     return seen, cam_of
 
 
@@ -400,7 +443,7 @@ def simulate_scan(layout: Layout, rng, *, hard: bool = False):
     style = ScanStyle.draw(rng, hard)
     patches = surfaces(layout, rng, style.texture_spread)
     areas = np.array([p.area for p in patches])
-    perims = np.array([float(np.hypot(*(p.edges()[:, 2:] - p.edges()[:, :2]).T).sum()) for p in patches])
+    perims = np.array([p.perimeter for p in patches])
     weights = np.array([p.weight for p in patches])
     n_good = int(np.clip(style.density * areas.sum(), MIN_POINTS, MAX_POINTS))
     bad_ratio = min(style.bad_ratio, MAX_ROWS / n_good - 1.0)
@@ -423,11 +466,13 @@ def simulate_scan(layout: Layout, rng, *, hard: bool = False):
         points, cam = _add_outside(layout, cams, points[seen], cam[seen], style, rng, n_cand / n_good)
         while len(holes) < style.holes and len(points):
             holes.append((points[rng.integers(len(points))], rng.uniform(0.2, 1.2)))
-        for centre, radius in holes:
-            keep = np.linalg.norm(points - centre, axis=1) > radius
+        if holes:  # each point is tested on its own, so one mask for all holes does
+            keep = np.ones(len(points), bool)
+            for centre, radius in holes:
+                keep &= _norm(points - centre) > radius
             points, cam = points[keep], cam[keep]
         # Depth uncertainty in inverse depth; the noise it stands for is added below.
-        dist = np.linalg.norm(points - cam, axis=1)
+        dist = _norm(points - cam)
         inv = style.inv_median * np.exp(rng.normal(0.0, 0.9, len(points)))
         # Poorly tracked points (little parallax, few observations): a long tail of
         # uncertainty, up to inverse depths that cross zero and land kilometres away.
@@ -447,7 +492,7 @@ def simulate_scan(layout: Layout, rng, *, hard: bool = False):
         got.append(batch(int((n_good - n_pass) / rate * 1.15)))
     points, cam, inv, dist_std = (np.concatenate([g[k] for g in got]) for k in range(4))
     ray = points - cam
-    dist = np.linalg.norm(ray, axis=1)
+    dist = _norm(ray)
     ray /= dist[:, None]
     good = (inv <= MAX_INV_DIST_STD) & (dist_std <= MAX_DIST_STD)
     good_idx, bad_idx = np.nonzero(good)[0], np.nonzero(~good)[0]
@@ -496,4 +541,6 @@ def _add_outside(layout, cams, points, cam, style, rng, scale):
         depth = np.linalg.norm(through - c, axis=1) + rng.exponential(6.0, count) + 1.0
         extra_p.append((c + ray * depth[:, None])[toward_window])
         extra_c.append(c[toward_window])
+    if len(extra_p) == 1:  # no scenery: spare copying every point
+        return points, cam
     return np.concatenate(extra_p), np.concatenate(extra_c)
