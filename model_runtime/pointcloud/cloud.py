@@ -53,16 +53,19 @@ class PointCloud:
 
 
 def normalise_colors(colors: np.ndarray) -> np.ndarray:
-    """Colours as float32 in [0,1], whether stored as integers 0..255 or floats."""
+    """Colours as float32 in [0,1], whether stored as integers 0..255 or floats.
+
+    Works in place on its one float32 copy: with 20 million points every extra copy of
+    the colours is another 240 MB."""
+    out = colors.astype(np.float32)
     if colors.dtype.kind in "ui":
         scale = 65535.0 if colors.dtype.itemsize >= 2 and colors.max(initial=0) > 255 else 255.0
-        return colors.astype(np.float32) / np.float32(scale)
-    out = colors.astype(np.float32)
-    finite = np.isfinite(out)
-    if finite.any() and out[finite].max() > 1.0:  # floats holding 0..255
+        out /= np.float32(scale)
+        return out
+    out[~np.isfinite(out)] = 0.0
+    if out.max(initial=0.0) > 1.0:  # floats holding 0..255
         out /= np.float32(255.0)
     np.clip(out, 0.0, 1.0, out=out)
-    out[~finite] = 0.0
     return out
 
 
