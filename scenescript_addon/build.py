@@ -158,6 +158,26 @@ def room_collection(obj):
     return None
 
 
+def room_collections(context) -> list:
+    return [c for c in context.scene.collection.children_recursive if c.scenescript_room.is_room]
+
+
+def find_room(context):
+    """The room the user means: the active object's, else the current script's, else the only one."""
+    obj = context.active_object
+    if obj is not None:
+        coll = room_collection(obj)
+        if coll is not None:
+            return coll
+    rooms = room_collections(context)
+    text = context.scene.scenescript.text
+    if text is not None:
+        for coll in rooms:
+            if coll.scenescript_room.text_name == text.name:
+                return coll
+    return rooms[0] if len(rooms) == 1 else None
+
+
 def room_objects(collection, kind: str | None = None) -> list:
     objs = [o for o in collection.objects if o.scenescript.kind != "NONE"]
     return [o for o in objs if kind is None or o.scenescript.kind == kind]

@@ -24,6 +24,8 @@ from bpy_extras.io_utils import ExportHelper
 
 from model_runtime import language
 
+from . import build
+
 # Extension → format id. Output type follows the file name, as on the command line.
 FORMAT_OF_EXTENSION = {
     ".glb": "GLB", ".gltf": "GLTF",
@@ -214,23 +216,11 @@ def is_room_collection(collection) -> bool:
 
 
 def room_collection(context, name: str = ""):
-    """The room to export: the one named, else the active object's, else the one built
-    from the scene's script, else the only room in the file. None when unclear."""
+    """The room to export: the one named, else the one the user means (build.find_room)."""
     if name:
         coll = bpy.data.collections.get(name)
         return coll if coll is not None and is_room_collection(coll) else None
-    rooms = [c for c in bpy.data.collections if is_room_collection(c)]
-    obj = context.active_object
-    if obj is not None:
-        for coll in obj.users_collection:
-            if is_room_collection(coll):
-                return coll
-    text = context.scene.scenescript.text
-    if text is not None:
-        for coll in rooms:
-            if coll.scenescript_room.text_name == text.name:
-                return coll
-    return rooms[0] if len(rooms) == 1 else None
+    return build.find_room(context)
 
 
 # ---------------------------------------------------------------------------------

@@ -23,24 +23,6 @@ NEW_SCRIPT = "# SceneScript: one command per line, e.g.\n" \
              "# make_wall, id=0, a_x=0.0, a_y=0.0, a_z=0.0, b_x=4.0, b_y=0.0, b_z=0.0, height=2.5, thickness=0.0\n"
 
 
-def room_collections(context) -> list:
-    return [c for c in context.scene.collection.children_recursive if c.scenescript_room.is_room]
-
-
-def find_room(context):
-    """The room the user means: the active object's, else the current script's, else the only one."""
-    obj = context.active_object
-    if obj is not None:
-        coll = build.room_collection(obj)
-        if coll is not None:
-            return coll
-    rooms = room_collections(context)
-    text = context.scene.scenescript.text
-    if text is not None:
-        for coll in rooms:
-            if coll.scenescript_room.text_name == text.name:
-                return coll
-    return rooms[0] if len(rooms) == 1 else None
 
 
 MAX_REPORTED_LINES = 25  # a pasted wrong file must not flood the info log
@@ -113,13 +95,13 @@ class SCENESCRIPT_OT_update_script(Operator):
 
     @classmethod
     def poll(cls, context):
-        if find_room(context) is None:
+        if build.find_room(context) is None:
             cls.poll_message_set("Build a room first (or select one of its objects)")
             return False
         return True
 
     def execute(self, context):
-        coll = find_room(context)
+        coll = build.find_room(context)
         scene = readback.read_scene(coll)
         settings = context.scene.scenescript
         text = bpy.data.texts.get(coll.scenescript_room.text_name) or settings.text

@@ -6,7 +6,7 @@ import bpy
 from bpy.types import Panel
 
 from . import build
-from .operators import find_room
+from .build import find_room
 
 
 class _SceneScriptPanel:

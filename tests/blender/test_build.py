@@ -18,6 +18,8 @@ import pytest
 from mathutils import Vector
 from mathutils.bvhtree import BVHTree
 
+from raycasting import world_bvh
+
 from model_runtime import geometry, language
 
 # The issue's example, closed into two rooms: wall 1 at x=3.5 and wall 5 at x=3.66
@@ -70,20 +72,6 @@ def base_volume(obj) -> float:
     volume = bm.calc_volume(signed=False)
     bm.free()
     return volume
-
-
-def world_bvh(objects) -> BVHTree:
-    """A ray-casting tree over the evaluated meshes of `objects`, in world space."""
-    depsgraph = bpy.context.evaluated_depsgraph_get()
-    verts, polys = [], []
-    for obj in objects:
-        evaluated = obj.evaluated_get(depsgraph)
-        mesh = evaluated.to_mesh()
-        offset = len(verts)
-        verts += [evaluated.matrix_world @ v.co for v in mesh.vertices]
-        polys += [[offset + i for i in p.vertices] for p in mesh.polygons]
-        evaluated.to_mesh_clear()
-    return BVHTree.FromPolygons(verts, polys)
 
 
 def ray_hits(tree: BVHTree, start, direction, length: float) -> bool:

@@ -14,6 +14,8 @@ import pytest
 from mathutils import Vector
 from mathutils.bvhtree import BVHTree
 
+from raycasting import world_bvh
+
 from model_runtime import geometry, language
 
 SOFA = ("make_bbox, id=3000, class=sofa, position_x=1.5, position_y=1.0, position_z=0.4, "
@@ -39,20 +41,6 @@ def import_back(path: str) -> list:
     ext = path[path.rindex("."):]
     assert IMPORTERS[ext](str(path)) == {"FINISHED"}
     return [o for o in bpy.context.scene.objects if o.type == "MESH"]
-
-
-def world_bvh(objects) -> BVHTree:
-    """One ray-casting tree over the evaluated meshes of all objects, in world space."""
-    depsgraph = bpy.context.evaluated_depsgraph_get()
-    verts, polys = [], []
-    for obj in objects:
-        evaluated = obj.evaluated_get(depsgraph)
-        mesh = evaluated.to_mesh()
-        offset = len(verts)
-        verts += [evaluated.matrix_world @ v.co for v in mesh.vertices]
-        polys += [[offset + i for i in p.vertices] for p in mesh.polygons]
-        evaluated.to_mesh_clear()
-    return BVHTree.FromPolygons(verts, polys)
 
 
 def opening_rays(scene: language.Scene):
