@@ -15,10 +15,16 @@ import numpy as np
 class CloudReadError(ValueError):
     """A scan that cannot be read: the message is one line naming the file and the reason."""
 
+    MAX_REASON = 300  # characters: a library's multi-page diagnostics are not a message
+
     def __init__(self, source, reason: str):
         self.source = str(source)
-        self.reason = reason
-        super().__init__(f"{self.source}: {reason}")
+        # Libraries (pye57, laspy) put debug dumps with line breaks into their errors;
+        # the promise is one line, so keep the first non-empty one, shortened.
+        lines = [line.strip() for line in str(reason).splitlines() if line.strip()]
+        reason = lines[0] if lines else "unreadable"
+        self.reason = reason if len(reason) <= self.MAX_REASON else reason[: self.MAX_REASON - 1] + "…"
+        super().__init__(f"{self.source}: {self.reason}")
 
 
 @dataclass
