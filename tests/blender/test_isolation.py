@@ -53,6 +53,8 @@ def tree(tmp_path_factory) -> Path:
 @pytest.mark.parametrize("order", [("e2e", "blender"), ("blender", "e2e")])
 def test_either_order_of_test_directories(tree, order):
     env = {k: v for k, v in os.environ.items() if k != "BLENDER_USER_RESOURCES"}  # as from a shell
+    # The copied tree has no shared/ beside it; point it at this run's real samples.
+    env["SCENESCRIPT_SAMPLES"] = os.environ.get("SCENESCRIPT_SAMPLES") or str(TESTS.parent.parent / "shared" / "samples" / "real")
     result = subprocess.run([sys.executable, "-m", "pytest", "-q", "-p", "no:cacheprovider",
                              *(f"tests/{d}" for d in order)],
                             cwd=tree, env=env, capture_output=True, text=True, timeout=120)
