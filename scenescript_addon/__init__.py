@@ -12,6 +12,7 @@ import importlib
 _MODULE_NAMES = (
     "preferences",
     "properties",
+    "handlers",
     "operators",
     "io_pointcloud",
     "export",

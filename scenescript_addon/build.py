@@ -12,6 +12,7 @@ update callbacks call: it rebuilds one object (and what hangs on it) in place.
 from __future__ import annotations
 
 import contextlib
+from dataclasses import replace
 from pathlib import Path
 
 import bpy
@@ -264,7 +265,9 @@ def sync_booleans(collection) -> None:
     for wall_obj, cutters in wanted.items():
         want = {CUT_PREFIX + str(c.scenescript.entity_id): c for c in cutters}
         for mod in list(wall_obj.modifiers):
-            if mod.name.startswith(CUT_PREFIX) and mod.name not in want:
+            # A deleted cutter leaves its modifier pointing at nothing: drop it too.
+            dangling = mod.type == "BOOLEAN" and mod.operand_type == "OBJECT" and mod.object is None
+            if (mod.name.startswith(CUT_PREFIX) and mod.name not in want) or dangling:
                 wall_obj.modifiers.remove(mod)
         for name, cutter in sorted(want.items()):
             mod = wall_obj.modifiers.get(name) or wall_obj.modifiers.new(name, "BOOLEAN")
@@ -447,3 +450,74 @@ def rebuild_object(obj) -> None:
     elif kind == "BBOX":
         write_params(obj, entity)
         place_bbox(obj, entity)
+
+
+# ---------------------------------------------------------------------------------
+# Healing links after viewport edits (duplicate, delete, move): see handlers.py
+
+
+def claim_fresh_ids(collection) -> bool:
+    """Give each viewport copy (Shift+D: same id as its original) the id readback gives it.
+
+    readback.read_scene decides the fresh ids; here each copy is matched to the fresh
+    entity that is its own read-back with that id, so the rule lives in one place.
+    A copied opening whose parent wall was copied with it moves onto that copy.
+    Returns True if anything was renumbered.
+    """
+    objs = [o for o in collection.all_objects if o.scenescript.kind in ("WALL", "DOOR", "WINDOW", "BBOX")]
+    ids = [o.scenescript.entity_id for o in objs]
+    if len(set(ids)) == len(ids):
+        return False
+    scene = readback.read_scene(collection)
+    fresh = [e for e in scene.entities if e.id not in set(ids)]
+    originals: dict = {}  # id → the object keeping it: the first by name, as readback does
+    for obj in sorted(objs, key=lambda o: o.name):
+        originals.setdefault(obj.scenescript.entity_id, obj)
+    copies = [o for o in objs if originals[o.scenescript.entity_id] is not o]
+    copies.sort(key=lambda o: (o.scenescript.kind != "WALL", o.name))  # walls first: openings follow them
+    for obj in copies:
+        mine = readback.read_entity(obj)
+        match = next((e for e in fresh if type(e) is type(mine) and replace(mine, id=e.id) == e), None)
+        if match is None:
+            continue
+        fresh.remove(match)
+        p = obj.scenescript
+        with updates_suspended():
+            p.entity_id = match.id
+            if p.kind in ("DOOR", "WINDOW") and obj.parent is not None and obj.parent.scenescript.kind == "WALL":
+                p.wall0_id = obj.parent.scenescript.entity_id
+        _renumber_source(obj, match.id)
+        if bpy.data.objects.get(_wanted_name(obj)) is None:
+            obj.name = _wanted_name(obj)
+    return True
+
+
+def _renumber_source(obj, new_id: int) -> None:
+    """The copy's source line: its original's line with the new id (and wall), so that an
+    untouched copy still reads back through readback's placed-matrix rule."""
+    p = obj.scenescript
+    try:
+        entity = language.parse_line(p.source_line) if p.source_line else None
+    except ValueError:
+        entity = None
+    if entity is None:
+        return
+    changes = {"id": new_id}
+    if isinstance(entity, language.Opening):
+        changes["wall0_id"] = p.wall0_id
+    with updates_suspended():
+        p.source_line = language.format_line(replace(entity, **changes))
+
+
+def wall_moves(collection) -> tuple:
+    """Where each wall stands against where it was placed: a key that changes when one moves."""
+    key = []
+    for obj in room_objects(collection, "WALL"):
+        moved = readback.world_matrix(obj) @ readback.placed_matrix(obj).inverted_safe()
+        key.append((obj.scenescript.entity_id, tuple(round(v, 5) for row in moved for v in row)))
+    return tuple(sorted(key))
+
+
+def refresh_floors(collection) -> None:
+    """Floors (and ceilings) from the walls as they stand now, moved ones included."""
+    build_floors(collection, readback.read_scene(collection).walls)
