@@ -1,12 +1,11 @@
 """Sparse 3D convolution in numpy: the same convolution as `model.sparse`, with the same
 choices where they show (key layout, site order, offset order), so the backends agree.
 
-torch's version gathers all 27 neighbours of every output site (a zero row where there
-is none) into one matrix and does one matmul. On a CPU with numpy, three quarters of
-those rows are zeros on a scan (surfaces are thin), and the gathered matrix is large
-enough that filling it costs more than the arithmetic; so here the neighbours are
-found as (output, input) pairs per kernel offset, and the convolution is 27 small
-matmuls over the pairs that exist:
+Gathering all 27 neighbours of every output site into one matrix would be mostly zero
+rows on a scan (surfaces are thin), and filling it costs more than the arithmetic; so
+the neighbours are found as (output, input) pairs per kernel offset, and the
+convolution is 27 small matmuls over the pairs that exist (model.sparse does the same
+in torch):
 
     for each offset k:  out[dst_k] += feats[src_k] @ W[k]      (dst_k has no repeats)
 
