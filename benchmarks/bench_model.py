@@ -102,6 +102,33 @@ def accuracy_table(report) -> list[str]:
     return lines
 
 
+REFINED_TARGETS = {"wall": 0.97, "door": 0.93, "window": 0.90}  # F1 at 5 cm, issue 5
+TARGET_WALL_MEDIAN_CM = 2.0
+TARGET_REFINE_S = 0.2
+
+
+def refinement_table(before, after) -> list[str]:
+    header = (f"{'class':<8}{'F1@5cm':>16}{'target':>8}{'':>6}{'avg F1':>16}{'median cm':>16}")
+    lines = [header, f"{'':<8}{'net → refined':>16}{'':>14}{'net → refined':>16}{'net → refined':>16}", "-" * len(header)]
+
+    def pair(a, b, scale=1.0, digits=3) -> str:
+        show = lambda v: "-" if v is None else f"{v * scale:.{digits}f}"  # noqa: E731
+        return f"{show(a)} → {show(b)}"
+
+    for c, s in after.classes.items():
+        b = before.classes[c]
+        verdict = "MISS" if s.f1_5cm is None or s.f1_5cm < REFINED_TARGETS[c] else "PASS"
+        lines.append(f"{c:<8}{pair(b.f1_5cm, s.f1_5cm):>16}{REFINED_TARGETS[c]:>8.2f}{verdict:>6}"
+                     f"{pair(b.avg_f1, s.avg_f1):>16}{pair(b.median_m, s.median_m, 100, 1):>16}")
+    lines.append(f"{'mean':<8}{pair(before.mean_f1_5cm, after.mean_f1_5cm):>16}{'':>14}"
+                 f"{pair(before.mean_avg_f1, after.mean_avg_f1):>16}")
+    wall = after.classes["wall"].median_m
+    verdict = "PASS" if wall is not None and wall * 100 <= TARGET_WALL_MEDIAN_CM else "MISS"
+    lines.append(f"median wall distance after refinement: {'-' if wall is None else f'{wall * 100:.1f}'} cm "
+                 f"(target ≤ {TARGET_WALL_MEDIAN_CM:.0f} cm) {verdict}")
+    return lines
+
+
 def main() -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--weights", type=Path, default=DEFAULT_WEIGHTS, help=f"an .npz (default {DEFAULT_WEIGHTS})")
@@ -148,6 +175,7 @@ def main() -> int:
 
     runs = {name: [] for name in names}  # per backend: one timings dict per counted scene
     scores = {name: [] for name in names}
+    unrefined_scores = []  # the first backend's scenes before refinement (issue 5: before / after)
     points, gaps, same, identical = [], [], [], []
     at_limit = {name: 0 for name in names}
     started = time.perf_counter()
@@ -163,6 +191,8 @@ def main() -> int:
                 scene, info = predict_scan(scan, weights=backend, timings=timings)
                 runs[name].append(timings)
                 scores[name].append(score_scene(scene, synth.scene, name=f"{synth.seed}-{kind}"))
+                if name == names[0]:
+                    unrefined_scores.append(score_scene(info["unrefined"], synth.scene, name=f"{synth.seed}-{kind}"))
                 at_limit[name] += info["hit_length_limit"]
                 scenes[name] = scene
             points.append(info["points"])
@@ -188,6 +218,10 @@ def main() -> int:
     for name in names:
         if at_limit[name]:
             print(f"    {name}: {at_limit[name]} of {args.n} scans hit the decoder's length limit without STOP")
+
+    before = aggregate(unrefined_scores)
+    print(f"\n(a2) refinement (issue 5), {first} backend, the same scans: the network's geometry / fitted to the scan")
+    print("\n".join(refinement_table(before, report)))
 
     # (b) the two backends on the same scans
     finite = [g for g in gaps if np.isfinite(g)]
@@ -219,9 +253,15 @@ def main() -> int:
         if large:  # the issue's "apartment-sized" end of the range
             print(f"    numpy on the {len(large)} scan(s) of {LARGE_POINTS:,}–{TARGET_POINTS:,} points: "
                   f"median {statistics.median(large):.3f} s, max {max(large):.3f} s")
+        refine = [r["refine"] for r, p in zip(runs["numpy"], points) if p <= TARGET_POINTS]
+        if refine:
+            verdict = "PASS" if max(refine) <= TARGET_REFINE_S else "MISS"
+            print(f"    refinement on the {len(refine)} scan(s) of ≤ {TARGET_POINTS:,} points: median "
+                  f"{statistics.median(refine):.3f} s, max {max(refine):.3f} s (target ≤ {TARGET_REFINE_S} s) {verdict}")
 
     parts = [f"bench_model scenes={args.n} seed={args.seed} weights={args.weights.name} "
-             f"median_points={median_points}", *(f"{k}={v}" for k, v in _report_fields(report).items())]
+             f"median_points={median_points}", *(f"{k}={v}" for k, v in _report_fields(report).items()),
+             *(f"unrefined_{k}={v}" for k, v in _report_fields(before).items() if "@5cm" in k or "median" in k)]
     if gaps:
         parts += [f"backend_same_script={agree}/{len(gaps)}",
                   f"backend_max_mm={max(finite) if len(finite) == len(gaps) else float('inf'):.3g}"]

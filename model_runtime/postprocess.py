@@ -8,7 +8,8 @@ them, so this is where a scene becomes valid:
 3. drop near-duplicate openings, attach each to its wall(s) by geometry
    (`attach_opening`: a door between two parallel walls gets both), drop openings no
    wall fits, and any the validator still refuses (overlaps);
-4. move it from the network frame to the scan's frame.
+4. (in `predict`, by default: fit the geometry to the scan, `model_runtime.refine`;)
+5. move it from the network frame to the scan's frame.
 
 numpy only (it runs in Blender).
 """
@@ -21,7 +22,7 @@ from dataclasses import dataclass, field, replace
 import numpy as np
 
 from . import geometry
-from .language import DOOR_ID_BASE, WINDOW_ID_BASE, Door, Scene, Wall, Window, validate
+from .language import DOOR_ID_BASE, WINDOW_ID_BASE, Scene, Wall, validate
 from .model import codec
 from .model.features import network_to_canonical_matrix
 
@@ -156,7 +157,13 @@ def lines_to_scan_scene(lines: list[codec.Line], to_scan: np.ndarray | None = No
     """Decoded lines (network frame) → a clean scene in the scan's frame (canonical when
     `to_scan` is None)."""
     scene, report = clean_scene(codec.lines_to_scene(lines))
+    return network_scene_to_scan(scene, report, to_scan, up), report
+
+
+def network_scene_to_scan(scene: Scene, report: CleanReport, to_scan: np.ndarray | None = None,
+                          up: str = "z") -> Scene:
+    """A scene in the network frame → the scan's frame (a note in `report` if the scan is tilted)."""
     matrix, tilt = network_to_scan(np.eye(4) if to_scan is None else to_scan, up)
     if tilt > 0.5:
         report.notes.append(f"the scan is tilted {tilt:.1f}°; the script is in its levelled frame")
-    return geometry.transform_scene(scene, matrix), report
+    return geometry.transform_scene(scene, matrix)

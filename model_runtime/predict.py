@@ -24,7 +24,7 @@ from .pointcloud.readers import add_reader_arguments, reader_options
 
 DEFAULT_WEIGHTS = Path(__file__).parent / "weights" / "scenescript_small.npz"
 BACKENDS = ("numpy", "torch")
-STAGES = ("read", "preprocess", "encoder", "decoder", "postprocess")
+STAGES = ("read", "preprocess", "encoder", "decoder", "postprocess", "refine")
 SCENE_POINTS = "semidense_points.csv.gz"  # the dataset's scan inside a scene folder
 SCENE_SCRIPT = "ase_scene_language.txt"  # its ground truth: never a scan
 
@@ -72,16 +72,21 @@ class Backend:
 
 def predict_scan(path_or_cloud, *, weights=None, backend: str = "numpy", max_len: int | None = None,
                  timings: dict | None = None, up: str = "auto", progress=None,
-                 reader_options: dict | None = None):
+                 reader_options: dict | None = None, refine: bool = True):
     """A scan (a file path, a PointCloud or an (N, 3) array) → (Scene in the scan's frame, info).
 
     `weights`: an .npz path (the shipped one when None) or a loaded `Backend` (reused
     across scans; `backend` is then ignored). `timings` (a dict) receives the seconds
-    per stage; `reader_options` go to `read_cloud` (e.g. the Aria thresholds).
+    per stage; `reader_options` go to `read_cloud` (e.g. the Aria thresholds). `refine`
+    fits the predicted geometry to the scan's points and scores each entity's
+    confidence (`model_runtime.refine`).
     `progress(fraction, message)`, if given, is called after each stage and each decoded line; returning False (or raising Cancelled) stops the prediction with
     Cancelled. Raises ValueError (CloudReadError for unreadable scans) with a one-line message."""
     from .model.features import voxel_input
-    from .postprocess import lines_to_scan_scene
+    from .model import codec
+    from .model.features import SHIFT
+    from .postprocess import CleanReport, clean_scene, network_scene_to_scan
+    from .refine import refine_scene
 
     timings = {} if timings is None else timings
     clock = time.perf_counter()
@@ -119,13 +124,22 @@ def predict_scan(path_or_cloud, *, weights=None, backend: str = "numpy", max_len
     lines = model.decode(memory, steps,
                          lambda step, total: tell(0.30 + 0.65 * step / total, f"decoding: line {step}"))
     lap("decoder", 0.95, f"decoded {len(lines)} lines")
-    frame = prepared.frame
-    scene, report = lines_to_scan_scene(lines, prepared.to_scan, frame.up if frame is not None else "z")
-    lap("postprocess", 1.0, "done")
+    scene, report = clean_scene(codec.lines_to_scene(lines))
+    lap("postprocess", 0.96, "cleaned the scene")
+    unrefined, refined = scene, None
+    if refine:
+        scene, refined = refine_scene(scene, prepared.cloud.xyz.astype(np.float64) + SHIFT)  # in the network frame
+    lap("refine", 0.99, "fitted to the scan" if refine else "not refined")
+    up_axis = prepared.frame.up if prepared.frame is not None else "z"
+    scene = network_scene_to_scan(scene, report, prepared.to_scan, up_axis)
+    tell(1.0, "done")
     info = {
         "backend": model.name, "weights": str(model.path), "points": len(prepared.cloud),
         "voxels": len(voxels.coords), "tokens": int(len(memory) if model.name == "numpy" else memory[0].shape[1]),
         "lines": len(lines), "hit_length_limit": len(lines) >= steps, "removed": report.as_dict(),
+        "refined": refined.as_dict() if refined is not None else None,
+        # the network's own geometry, for comparisons (benchmarks): the scene before refinement
+        "unrefined": network_scene_to_scan(unrefined, CleanReport(), prepared.to_scan, up_axis) if refine else scene,
         "warnings": list(prepared.warnings) + report.notes, "timings": dict(timings),
     }
     if info["hit_length_limit"]:
@@ -146,6 +160,8 @@ def add_arguments(parser) -> None:
     parser.add_argument("--weights", type=Path, default=None, help=f"an .npz of weights (default {DEFAULT_WEIGHTS})")
     parser.add_argument("--max-len", type=int, default=None, help="most decoder steps (default: the model's)")
     parser.add_argument("--up", default="auto", help="the scan's up axis: auto, z, y, x, -z, -y, -x")
+    parser.add_argument("--no-refine", dest="refine", action="store_false",
+                        help="write the network's geometry as it is, not fitted to the scan's points")
     add_reader_arguments(parser)
 
 
@@ -202,7 +218,7 @@ def run(args) -> int:
     for path, name in scans:
         try:
             scene, info = predict_scan(path, weights=backend, max_len=args.max_len, up=args.up,
-                                       reader_options=reader_options(args))
+                                       reader_options=reader_options(args), refine=args.refine)
             target = args.out if single_file else args.out / f"{name}.txt"
             target.write_text(language.format(scene), encoding="utf-8")
         except (OSError, ValueError, MemoryError) as exc:  # CloudReadError is a ValueError

@@ -20,6 +20,7 @@ import numpy as np
 from mathutils import Matrix, Vector
 
 from model_runtime import geometry, language
+from model_runtime.refine import confidence
 
 from . import preferences, readback
 
@@ -206,6 +207,8 @@ def write_params(obj, entity, order: int | None = None, source: bool = False) ->
             p.kind = "BBOX"
             p.class_name = entity.cls
             p.position, p.angle_z, p.scale = entity.position, entity.angle_z, entity.scale
+        value = confidence(entity)
+        p.confidence = -1.0 if value is None else min(1.0, max(0.0, value))
         if source:
             p.source_line = language.format_line(entity)
 
@@ -368,7 +371,9 @@ def _swap_in(context, coll, name: str) -> None:
     """Remove the previous build called `name`, then give the new one its names and place."""
     old = bpy.data.collections.get(name)
     parents = []
+    old_colors = False
     if old is not None and old.scenescript_room.is_room:
+        old_colors = old.scenescript_room.confidence_colors
         parents = [c for c in bpy.data.collections if old.name in c.children]
         for scene in bpy.data.scenes:
             if old.name in scene.collection.children:
@@ -377,6 +382,8 @@ def _swap_in(context, coll, name: str) -> None:
     coll.name = name
     for obj in coll.objects:  # the old objects held these names until now
         obj.name = obj.data.name = _wanted_name(obj)
+    if old_colors:  # a rebuilt room keeps showing what the artist chose to see
+        coll.scenescript_room.confidence_colors = True  # its update colours the new objects
     for parent in parents or [context.scene.collection]:
         parent.children.link(coll)
 
@@ -393,6 +400,41 @@ def remove_room(collection) -> None:
 def room_name_for(text) -> str:
     """The collection name of a script's room: the Text's name without its extension."""
     return Path(text.name).stem or text.name
+
+
+# ---------------------------------------------------------------------------------
+# Confidence colours: which walls and openings the scan supports, at a glance
+
+NO_CONFIDENCE_COLOR = (0.5, 0.5, 0.5, 1.0)  # grey: the script says nothing
+PLAIN_COLOR = (1.0, 1.0, 1.0, 1.0)  # Blender's default object colour
+
+
+def confidence_color(value: float) -> tuple[float, float, float, float]:
+    """Red at 0, yellow at 0.5, green at 1; grey for unknown (a negative value)."""
+    if value < 0:
+        return NO_CONFIDENCE_COLOR
+    value = min(1.0, value)
+    return (min(1.0, 2.0 * (1.0 - value)), min(1.0, 2.0 * value), 0.0, 1.0)
+
+
+def show_confidence(context, collection, on: bool) -> None:
+    """Colour (or un-colour) the room's walls and openings by confidence; with a 3D
+    viewport, its solid shading shows object colours while any room is coloured."""
+    for obj in room_objects(collection):
+        if obj.scenescript.kind in ("WALL", "DOOR", "WINDOW"):
+            obj.color = confidence_color(obj.scenescript.confidence) if on else PLAIN_COLOR
+    window_manager = getattr(context, "window_manager", None)
+    for window in (window_manager.windows if window_manager is not None else ()):  # none headless
+        for area in window.screen.areas:
+            if area.type != "VIEW_3D":
+                continue
+            shading = area.spaces.active.shading
+            if on:
+                shading.color_type = "OBJECT"
+            elif shading.color_type == "OBJECT" and not any(
+                    c.scenescript_room.confidence_colors for c in room_collections(context)):
+                shading.color_type = "MATERIAL"
+            area.tag_redraw()
 
 
 # ---------------------------------------------------------------------------------

@@ -80,6 +80,8 @@ def build_parser() -> argparse.ArgumentParser:
     reconstruct_command.add_argument("--weights", metavar="W.npz",
                                      help=f"trained weights (default: {predict.DEFAULT_WEIGHTS.name}, shipped)")
     reconstruct_command.add_argument("--up", default="auto", help="the scans' up axis: auto, z, y, x, -z, -y, -x")
+    reconstruct_command.add_argument("--no-refine", dest="refine", action="store_false",
+                                     help="keep the network's geometry as it is, not fitted to the scan's points")
     add_reader_arguments(reconstruct_command)
     reconstruct_command.add_argument("--jobs", type=_at_least_one, default=1, metavar="N",
                                      help="reconstruct N scans at once, each in its own process (default: 1)")
@@ -329,7 +331,7 @@ def reconstruct_one(args, scan: Path, name: str, output: Path, made_folders: lis
         started = time.perf_counter()
         cloud = read_cloud(scan, **reader_options(args))
         read_s = time.perf_counter() - started
-        scene, info = predict.predict_scan(cloud, weights=backend, up=args.up, timings=timings)
+        scene, info = predict.predict_scan(cloud, weights=backend, up=args.up, timings=timings, refine=args.refine)
     except predict.CloudReadError as exc:  # names the file already
         raise UserError(str(exc)) from None
     except (ValueError, OSError, MemoryError) as exc:
@@ -351,8 +353,11 @@ def reconstruct_one(args, scan: Path, name: str, output: Path, made_folders: lis
         print(path)
     for warning in info["warnings"]:
         print(f"  note: {warning}")
+    refined = info.get("refined")
+    fitted = f"fitted to the scan: {refined['walls_refined']} walls, {refined['openings_refined']} openings" \
+        if refined else "not refined"
     print(f"{scan} → {output.name}: {len(scene.walls)} walls, {len(scene.doors)} doors, "
-          f"{len(scene.windows)} windows")
+          f"{len(scene.windows)} windows ({fitted})")
     print(f"timings: {predict._format_timings(timings)} | weights {load_s:.2f} s, build + write {write_s:.2f} s")
 
 
@@ -419,6 +424,8 @@ def _reconstruct_in_processes(args, targets, command: list[str]) -> list[tuple[P
     options = ["--backend", args.backend, "--up", args.up, "--thickness", repr(args.thickness), *reader_flags(args)]
     if args.ceiling:
         options.append("--ceiling")
+    if not args.refine:
+        options.append("--no-refine")
     if args.weights:
         options += ["--weights", str(Path(args.weights).expanduser().resolve())]
 

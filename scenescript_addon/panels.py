@@ -39,7 +39,9 @@ class SCENESCRIPT_PT_pointcloud(_SceneScriptPanel, Panel):
         row = layout.row(align=True)
         row.prop(reconstruct, "backend", text="")
         row.prop(reconstruct, "weights", text="")
-        layout.operator("scenescript.reconstruct", icon="MOD_BUILD")
+        row = layout.row(align=True)
+        row.operator("scenescript.reconstruct", icon="MOD_BUILD")
+        row.prop(reconstruct, "refine", toggle=True)  # fit the prediction to the points
 
 
 class SCENESCRIPT_PT_script(_SceneScriptPanel, Panel):
@@ -73,6 +75,9 @@ class SCENESCRIPT_PT_room(_SceneScriptPanel, Panel):
         layout.operator("scenescript.build_room", text="Rebuild Room" if built else "Build Room",
                         icon="FILE_REFRESH" if built else "MOD_BUILD")
         layout.operator("scenescript.update_script", icon="TEXT")
+        room = find_room(context)
+        if room is not None:
+            layout.prop(room.scenescript_room, "confidence_colors", toggle=True, icon="COLOR")
 
 
 class SCENESCRIPT_PT_selected(_SceneScriptPanel, Panel):
@@ -109,8 +114,12 @@ class SCENESCRIPT_PT_selected(_SceneScriptPanel, Panel):
             col.prop(p, "scale")
         else:
             layout.label(text="Made from the walls of its room; edit those")
+        if p.confidence >= 0 and kind in ("WALL", "DOOR", "WINDOW"):
+            layout.label(text=f"Confidence {p.confidence:.2f}", icon="CHECKMARK" if p.confidence >= 0.5 else "ERROR")
         if build.room_collection(obj) is not None and kind in ("WALL", "DOOR", "WINDOW", "BBOX"):
             layout.label(text="Edits rebuild at once; moves are read back", icon="INFO")
+        if kind in ("WALL", "DOOR", "WINDOW"):
+            layout.operator("scenescript.refine_selected", icon="SNAP_ON")
 
 
 class SCENESCRIPT_PT_export(_SceneScriptPanel, Panel):

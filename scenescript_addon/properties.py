@@ -30,6 +30,10 @@ SOLVERS = [
 ]
 
 
+def _show_confidence(self, context):
+    build.show_confidence(context, self.id_data, self.confidence_colors)
+
+
 def _rebuild(self, context):
     if build.updates_are_suspended():
         return
@@ -63,6 +67,9 @@ class SCENESCRIPT_PG_object(PropertyGroup):
     angle_z: FloatProperty(name="Angle", subtype="ANGLE", update=_rebuild)
     scale: FloatVectorProperty(name="Size", size=3, min=0.001, default=(1.0, 1.0, 1.0), subtype="XYZ",
                                unit="LENGTH", update=_rebuild)
+    # Support in the scan (the script's confidence=… field, shown in the Selected panel)
+    confidence: FloatProperty(name="Confidence", default=-1.0, min=-1.0, max=1.0,
+                              description="How well the scan supports this entity, 0 to 1 (-1: unknown)")
     # Round trip
     source_line: StringProperty(name="Source line", description="The script line this object was built from")
     placed_matrix: FloatVectorProperty(name="Placed matrix", size=16,
@@ -75,6 +82,9 @@ class SCENESCRIPT_PG_room(PropertyGroup):
     thickness: FloatProperty(name="Wall thickness", default=0.10, unit="LENGTH")
     ceiling: BoolProperty(name="Ceiling", default=False)
     solver: EnumProperty(name="Boolean solver", items=SOLVERS, default="EXACT")
+    confidence_colors: BoolProperty(name="Colour by Confidence", default=False, update=_show_confidence,
+                                    description="Colour walls, doors and windows by their support in the scan: "
+                                                "red (none) through yellow to green (full), grey: unknown")
 
 
 def _point_size_changed(self, context):

@@ -1,4 +1,5 @@
-"""Reconstruct: the selected point cloud → a scene script → a built room.
+"""Reconstruct: the selected point cloud → a scene script → a built room; and
+Refine Selected: walls and openings an artist dragged near the points, snapped to them.
 
 Inference is model_runtime.predict's. What lives here is how Blender waits for it
 without freezing: the cloud's vertices are copied in the main thread (bpy is not
@@ -10,6 +11,9 @@ error in the status bar and the scene as it was.
 
 Without a window (background mode, the bpy module, tests) the same job runs
 synchronously: `execute` always does that, `invoke` when there is no event loop.
+
+Fitting is model_runtime.refine's: Reconstruct asks predict_scan for it (the Refine
+toggle), Refine Selected calls refine_scene on the room as it reads back now.
 """
 
 from __future__ import annotations
@@ -21,12 +25,13 @@ from pathlib import Path
 
 import bpy
 import numpy as np
-from bpy.props import EnumProperty, PointerProperty, StringProperty
+from bpy.props import BoolProperty, EnumProperty, PointerProperty, StringProperty
 from bpy.types import Operator, PropertyGroup
 
 from model_runtime import language, predict
+from model_runtime.refine import RefineOptions, refine_scene
 
-from . import build, preferences
+from . import build, preferences, readback
 
 TIMER_SECONDS = 0.1
 MAX_REPORTED_WARNINGS = 5
@@ -59,6 +64,9 @@ class SCENESCRIPT_PG_reconstruct(PropertyGroup):
     weights: StringProperty(name="Weights", subtype="FILE_PATH", default="",
                             description="An .npz of trained weights; empty: the add-on's preference, "
                                         "else the weights shipped with the add-on")
+    refine: BoolProperty(name="Refine", default=True,
+                         description="Fit the network's walls, doors and windows to the scan's points "
+                                     "and score each one's confidence")
 
 
 def weights_path(context) -> Path:
@@ -135,8 +143,9 @@ class Job:
     ("progress", (fraction, text)) any number of times, then exactly one of
     ("done", (scene, info)), ("error", one-line reason) or ("cancelled", None)."""
 
-    def __init__(self, points: np.ndarray, *, name: str, weights: Path, backend: str):
+    def __init__(self, points: np.ndarray, *, name: str, weights: Path, backend: str, refine: bool = True):
         self.points, self.name, self.weights, self.backend = points, name, Path(weights), backend
+        self.refine = refine
         self.messages: queue.Queue = queue.Queue()
         self._stop = threading.Event()
         self._thread: threading.Thread | None = None
@@ -155,7 +164,8 @@ class Job:
         try:
             self.progress(0.0, "loading the weights")
             model = load_backend(self.weights, self.backend)
-            scene, info = predict.predict_scan(self.points, weights=model, progress=self.progress)
+            scene, info = predict.predict_scan(self.points, weights=model, progress=self.progress,
+                                               refine=self.refine)
         except predict.Cancelled:
             self.messages.put(("cancelled", None))
         except (ValueError, OSError, MemoryError) as exc:  # weights or scan the network cannot use
@@ -197,22 +207,31 @@ def apply_scene(context, scene: language.Scene, *, name: str):
     the Text becomes the scene's script. Returns (collection, text). On failure the
     Text is as it was (or gone, if this made it) and build_room has left nothing."""
     settings = context.scene.scenescript
-    text_name = f"{name}.txt"
+    return write_and_build(context, scene, text_name=f"{name}.txt", thickness=settings.thickness,
+                           ceiling=settings.ceiling, solver=settings.solver)
+
+
+def write_and_build(context, scene: language.Scene, *, text_name: str, room_name: str | None = None,
+                    thickness: float, ceiling: bool, solver: str):
+    """Write `scene` into the Text `text_name` (made if missing) and build it into the
+    room `room_name` (default: the Text's, build.room_name_for); the Text becomes the
+    scene's script. Returns (collection, text); on failure the Text is as it was (or
+    gone, if this made it) and build_room has left nothing."""
     text = bpy.data.texts.get(text_name)
     previous = text.as_string() if text is not None else None
     if text is None:
         text = bpy.data.texts.new(text_name)
     try:
         text.from_string(language.format(scene))
-        collection = build.build_room(context, scene, name=build.room_name_for(text), thickness=settings.thickness,
-                                      ceiling=settings.ceiling, solver=settings.solver, text_name=text.name)
+        collection = build.build_room(context, scene, name=room_name or build.room_name_for(text),
+                                      thickness=thickness, ceiling=ceiling, solver=solver, text_name=text.name)
     except BaseException:
         if previous is None:
             bpy.data.texts.remove(text)
         else:
             text.from_string(previous)
         raise
-    settings.text = text
+    context.scene.scenescript.text = text
     return collection, text
 
 
@@ -247,7 +266,8 @@ class SCENESCRIPT_OT_reconstruct(Operator):
 
     def _new_job(self, context) -> Job:
         cloud = find_cloud(context)
-        return Job(cloud_points(cloud), name=cloud.name, weights=weights_path(context), backend=backend_name(context))
+        return Job(cloud_points(cloud), name=cloud.name, weights=weights_path(context), backend=backend_name(context),
+                   refine=context.scene.scenescript_reconstruct.refine)
 
     def execute(self, context):
         """The whole reconstruction, synchronously (scripts, background mode)."""
@@ -327,12 +347,106 @@ class SCENESCRIPT_OT_reconstruct(Operator):
             return {"CANCELLED"}
         for warning in info["warnings"][:MAX_REPORTED_WARNINGS]:
             self.report({"WARNING"}, f"{job.name}: {warning}")
+        refined = info.get("refined")
+        fitted = (f"; fitted to the scan: {refined['walls_refined']} walls, {refined['openings_refined']} openings"
+                  if refined else "; not refined")
         self.report({"INFO"}, f"Reconstructed '{collection.name}' ({len(scene.walls)} walls, {len(scene.doors)} "
-                              f"doors, {len(scene.windows)} windows; script '{text.name}') | {format_timings(info)}")
+                              f"doors, {len(scene.windows)} windows{fitted}; script '{text.name}') | "
+                              f"{format_timings(info)}")
         return {"FINISHED"}
 
 
-_CLASSES = (SCENESCRIPT_PG_reconstruct, SCENESCRIPT_OT_reconstruct)
+# ---------------------------------------------------------------------------------
+# Refine Selected: the artist drags a wall near its points, clicks, and it snaps
+
+REFINE_SELECTED_BAND = 0.5  # m: a wall dragged "roughly into place" may be this far from its surface
+REFINABLE = ("WALL", "DOOR", "WINDOW")
+
+
+def refinable_selection(context) -> tuple[list, list]:
+    """(the selected walls/doors/windows of built rooms, their distinct rooms)."""
+    chosen = [o for o in getattr(context, "selected_objects", None) or ()  # none in some editors
+              if o.scenescript.kind in REFINABLE and build.room_collection(o) is not None]
+    rooms = []
+    for obj in chosen:
+        room = build.room_collection(obj)
+        if room not in rooms:
+            rooms.append(room)
+    return chosen, rooms
+
+
+def refine_summary(report) -> str:
+    """'Refined 2 walls, 1 opening; kept 1: wall 3: too few points near it'."""
+    def count(n: int, word: str) -> str:
+        return f"{n} {word}{'' if n == 1 else 's'}"
+
+    line = f"Refined {count(report.walls_refined, 'wall')}, {count(report.openings_refined, 'opening')}"
+    if report.kept:
+        line += f"; kept {len(report.kept)}: " + "; ".join(report.kept)
+    return line
+
+
+class SCENESCRIPT_OT_refine_selected(Operator):
+    """Fit the selected walls, doors and windows to the scene's point cloud (drag them near their points first)"""
+
+    bl_idname = "scenescript.refine_selected"
+    bl_label = "Refine Selected"
+    bl_options = {"REGISTER", "UNDO"}
+
+    @classmethod
+    def poll(cls, context):
+        if not is_cloud(context.scene.scenescript.point_cloud):
+            cls.poll_message_set("Set the scene's point cloud first (Point Cloud panel, or File > Import > "
+                                 "Point Cloud)")
+            return False
+        chosen, rooms = refinable_selection(context)
+        if not chosen:
+            cls.poll_message_set("Select the walls, doors or windows of a built room to refine")
+            return False
+        if len(rooms) > 1:
+            cls.poll_message_set(f"Select walls, doors or windows of one room (the selection spans {len(rooms)})")
+            return False
+        return True
+
+    def execute(self, context):
+        chosen, (collection,) = refinable_selection(context)
+        name = collection.name
+        ids = {o.scenescript.entity_id for o in chosen}
+        active = context.active_object
+        active_id = active.scenescript.entity_id if active in chosen else None
+        try:
+            before = readback.read_scene(collection)
+            points = cloud_points(context.scene.scenescript.point_cloud)
+            refined, report = refine_scene(before, points, RefineOptions(band=REFINE_SELECTED_BAND, only=ids))
+        except Exception as exc:  # noqa: BLE001 - nothing has been changed yet
+            self.report({"ERROR"}, f"Cannot refine '{name}': {one_line(exc)}")
+            return {"CANCELLED"}
+        summary = refine_summary(report)
+        if report.walls_refined + report.openings_refined == 0:
+            self.report({"WARNING"}, summary)
+            return {"CANCELLED"}
+        try:
+            room = collection.scenescript_room  # the room again: its own name, Text and settings
+            collection, _ = write_and_build(context, refined,
+                                            text_name=room.text_name or f"{name}.txt",
+                                            room_name=name, thickness=room.thickness,
+                                            ceiling=room.ceiling, solver=room.solver)
+        except Exception as exc:  # noqa: BLE001 - build_room left the room as it was
+            self.report({"ERROR"}, f"Cannot rebuild '{name}': {one_line(exc)}")
+            return {"CANCELLED"}
+        context.view_layer.update()  # its object list still holds the removed room's objects
+        for obj in context.view_layer.objects:
+            obj.select_set(False)
+        for obj in build.room_objects(collection):  # the same entities again: click again to refine again
+            if obj.scenescript.kind in REFINABLE and obj.scenescript.entity_id in ids and obj.visible_get():
+                obj.select_set(True)
+                if obj.scenescript.entity_id == active_id:
+                    context.view_layer.objects.active = obj
+        self.report({"WARNING"} if report.kept else {"INFO"}, summary)
+        return {"FINISHED"}
+
+
+_CLASSES = (SCENESCRIPT_PG_reconstruct, SCENESCRIPT_OT_reconstruct, SCENESCRIPT_OT_refine_selected)
 
 
 def register():

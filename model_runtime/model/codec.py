@@ -6,6 +6,16 @@ split into fine bins; the network classifies the bin and regresses where inside 
 bin the value lies (a fraction in [0, 1)), which keeps the sharpness of SceneScript's
 quantised tokens without their 5 cm floor.
 
+Positions on the floor plan are classified in two stages that match the encoder's
+tokens: first the 1.28 m cell (the coarsest voxel level, one token each), then the
+2 cm bin inside that cell. The second stage is the same task in every cell — "where
+in my cell is the corner?" — so it is learnt from every wall of every scene at once,
+instead of separately for each of 1,280 absolute bins.
+
+Walls are written by their two corners (SceneScript's own parameters, and what the
+metric compares), the first corner the one with the smaller coordinate along the
+wall's main axis; corners are what the scan shows locally, a wall's centre is not.
+
 Numbers live in the *network frame*: the data layer's canonical frame (z up, floor at
 0, walls along x and y) shifted so that the scan's lowest x and y are 0. This module
 is numpy only: the torch model and the numpy runtime share it.
@@ -31,10 +41,25 @@ class Param:
     low: float
     high: float
     step: float
+    cell: float = 0.0  # > 0: the bin is classified as (cell, bin inside the cell), see the module doc
 
     @property
     def bins(self) -> int:
         return int(round((self.high - self.low) / self.step))
+
+    @property
+    def cells(self) -> int:
+        """Classes of the first stage: cells of a two-stage parameter, else its bins."""
+        return int(round((self.high - self.low) / self.cell)) if self.cell else self.bins
+
+    @property
+    def fine(self) -> int:
+        """Bins inside one cell (1 for a one-stage parameter)."""
+        return self.bins // self.cells
+
+    def split(self, k):
+        """bin index → (cell, bin inside the cell); works on numpy arrays too."""
+        return k // self.fine, k % self.fine
 
     def encode(self, value: float) -> tuple[int, float]:
         """(bin, fraction inside it); values outside the range are clamped to it."""
@@ -48,13 +73,19 @@ class Param:
 
 
 EXTENT = 25.6  # m: the largest scan footprint the network frame holds
-_XY = 0.025  # m: bin width of positions and sizes
+CELL = 1.28  # m: the encoder's coarsest voxel (0.04 m · 2⁵), the first stage of a position
+_POS = 0.02  # m: bin width of floor-plan positions (64 bins in a cell)
+_XY = 0.025  # m: bin width of heights and sizes
+
+
+def _position(name: str) -> Param:
+    return Param(name, 0.0, EXTENT, _POS, CELL)
+
 
 PARAMS: dict[int, tuple[Param, ...]] = {
-    WALL: (Param("cx", 0.0, EXTENT, _XY), Param("cy", 0.0, EXTENT, _XY),
-           Param("angle", 0.0, math.pi, math.pi / 360), Param("length", 0.0, 16.0, _XY),
+    WALL: (_position("ax"), _position("ay"), _position("bx"), _position("by"),
            Param("height", 1.5, 4.7, _XY), Param("base", -0.8, 0.8, _XY)),
-    DOOR: (Param("cx", 0.0, EXTENT, _XY), Param("cy", 0.0, EXTENT, _XY), Param("cz", 0.0, 3.2, _XY),
+    DOOR: (_position("cx"), _position("cy"), Param("cz", 0.0, 3.2, _XY),
            Param("width", 0.0, 4.0, _XY), Param("height", 0.0, 3.2, _XY)),
 }
 PARAMS[WINDOW] = PARAMS[DOOR]
@@ -71,11 +102,12 @@ class Line:
 
 def entity_to_line(entity) -> Line:
     if isinstance(entity, Wall):
-        cx, cy = (entity.a[0] + entity.b[0]) / 2, (entity.a[1] + entity.b[1]) / 2
-        dx, dy = entity.b[0] - entity.a[0], entity.b[1] - entity.a[1]
-        angle = math.atan2(dy, dx) % math.pi  # a wall has no direction: a→b equals b→a
-        base = min(entity.a[2], entity.b[2])
-        return Line(WALL, (cx, cy, angle, math.hypot(dx, dy), entity.height, base))
+        a, b = entity.a, entity.b
+        axis = 0 if abs(b[0] - a[0]) >= abs(b[1] - a[1]) else 1
+        if b[axis] < a[axis]:  # a wall has no direction: a→b equals b→a
+            a, b = b, a
+        base = min(a[2], b[2])
+        return Line(WALL, (a[0], a[1], b[0], b[1], entity.height, base))
     command = DOOR if isinstance(entity, Door) else WINDOW
     x, y, z = entity.position
     return Line(command, (x, y, z, entity.width, entity.height))
@@ -85,19 +117,18 @@ def line_to_entity(line: Line, entity_id: int):
     """A decoded line → an entity (openings get wall ids later, by geometry.attach_opening)."""
     v = line.values
     if line.command == WALL:
-        cx, cy, angle, length, height, base = v
-        hx, hy = math.cos(angle) * length / 2, math.sin(angle) * length / 2
-        return Wall(id=entity_id, a=(cx - hx, cy - hy, base), b=(cx + hx, cy + hy, base), height=height)
+        ax, ay, bx, by, height, base = v
+        return Wall(id=entity_id, a=(ax, ay, base), b=(bx, by, base), height=height)
     cls = Door if line.command == DOOR else Window
     return cls(id=entity_id, wall0_id=-1, wall1_id=-1, position=(v[0], v[1], v[2]), width=v[3], height=v[4])
 
 
 def canonical_order(scene: Scene) -> list:
     """The order the network learns to write a scene in: walls, then doors, then windows,
-    each swept along x then y by their centre (rounded to 5 cm so that near-ties are
+    each swept along x then y by their first corner or centre (rounded to 5 cm so that near-ties are
     broken by y the same way every time)."""
-    def key(line: Line):
-        return (round(line.values[0] / 0.05), round(line.values[1] / 0.05))
+    def key(line: Line):  # walls that share a first corner go by their second one
+        return tuple(round(v / 0.05) for v in line.values[:4])
 
     ordered = []
     for group in (scene.walls, scene.doors, scene.windows):

@@ -157,15 +157,22 @@ class FolderScenes:
 
 
 class SyntheticScenes:
-    """Endless generated scenes: example i gets seed first + i (wrapping inside [first, stop))."""
+    """Endless generated scenes: example i gets seed first + i // reuse (wrapping inside
+    [first, stop)). With reuse > 1 a generated scene serves that many consecutive examples,
+    each with its own augmentation: generating a scan costs more than the training step
+    on it, so on a CPU reuse 2 nearly doubles the examples per second."""
 
-    def __init__(self, first: int = TRAIN_SEEDS[0], stop: int = TRAIN_SEEDS[1], hard_fraction: float = 0.5):
+    def __init__(self, first: int = TRAIN_SEEDS[0], stop: int = TRAIN_SEEDS[1], hard_fraction: float = 0.5,
+                 reuse: int = 1):
+        if reuse < 1:
+            raise ValueError(f"scene reuse must be at least 1, got {reuse}")
         if not 0 <= first < stop:
             raise ValueError(f"synthetic seed range must satisfy 0 <= first < stop, got {first}:{stop}")
         if stop > EVAL_SEED_START:
             raise ValueError(f"synthetic training seeds must stay below {EVAL_SEED_START:,} "
                              f"(those are held out for evaluation), got stop {stop}")
-        self.first, self.stop, self.hard_fraction = first, stop, hard_fraction
+        self.first, self.stop, self.hard_fraction, self.reuse = first, stop, hard_fraction, reuse
+        self._last = None  # (seed, scene, points): the scene the previous example of this process used
 
     def __len__(self) -> int:
         return self.stop - self.first
@@ -173,10 +180,12 @@ class SyntheticScenes:
     def scene(self, index: int, run_seed: int) -> tuple[str, Scene, np.ndarray]:
         from ..synth import generate_scene
 
-        seed = self.first + (index + run_seed * 7919) % (self.stop - self.first)
-        hard = np.random.default_rng([seed, 11]).random() < self.hard_fraction
-        synth = generate_scene(seed, difficulty="hard" if hard else "normal")
-        return f"synth/{seed}", synth.scene, synth.xyz[synth.good]  # the dataset's default thresholds
+        seed = self.first + (index // self.reuse + run_seed * 7919) % (self.stop - self.first)
+        if self._last is None or self._last[0] != seed:
+            hard = np.random.default_rng([seed, 11]).random() < self.hard_fraction
+            synth = generate_scene(seed, difficulty="hard" if hard else "normal")
+            self._last = (seed, synth.scene, synth.xyz[synth.good])  # the dataset's default thresholds
+        return f"synth/{seed}", self._last[1], self._last[2]
 
 
 class MixedScenes:

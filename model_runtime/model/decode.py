@@ -68,13 +68,17 @@ def greedy_decode(model: SceneScriptModel, memory: torch.Tensor, padding: torch.
     for _ in range(steps):
         hidden = dec(torch.tensor([commands]), torch.from_numpy(np.stack(values))[None], memory, padding)[0, -1]
 
-        def parameters(command: int):
-            params = codec.PARAMS[command]
-            logits = [dec.bin_heads[head_name(command, p)](hidden).numpy() for p in params]
-            fracs = [float(torch.sigmoid(dec.frac_heads[head_name(command, p)](hidden))[0]) for p in params]
-            return logits, fracs
+        def head(command: int, j: int, cell):
+            param = codec.PARAMS[command][j]
+            module = dec.heads[head_name(command, param)]
+            if not param.cell:
+                return module.bins(hidden).numpy(), float(torch.sigmoid(module.frac(hidden))[0])
+            if cell is None:
+                return module.cells(hidden).numpy(), None
+            inside, frac = module.inside(hidden, torch.tensor(cell))
+            return inside.numpy(), float(torch.sigmoid(frac))
 
-        line = next_line(dec.command_head(hidden).numpy(), parameters)
+        line = next_line(dec.command_head(hidden).numpy(), head)
         if line.command == codec.STOP:
             break
         lines.append(line)

@@ -7,7 +7,7 @@ Read top to bottom: config, encoder, decoder, the model that joins them, the los
 from __future__ import annotations
 
 import math
-from dataclasses import asdict, dataclass, field
+from dataclasses import asdict, dataclass
 
 import numpy as np
 import torch
@@ -44,7 +44,7 @@ class ModelConfig:
 
 
 CONFIGS = {
-    "small": ModelConfig(),  # trains on a 2-core CPU in an hour or two
+    "small": ModelConfig(dropout=0.0),  # trains on a 2-core CPU in an hour or two, on endless fresh data
     "thesis": ModelConfig(channels=(16, 32, 64, 128, 512), d_model=512, n_layers=6, n_heads=8, d_ff=2048),
 }
 
@@ -139,13 +139,10 @@ class Decoder(nn.Module):
         self.layers = nn.ModuleList(DecoderLayer(cfg) for _ in range(cfg.n_layers))
         self.norm = nn.LayerNorm(d)
         self.command_head = nn.Linear(d, len(codec.COMMAND_NAMES))
-        # One bin classifier and one in-bin regressor per (command, parameter).
-        self.bin_heads = nn.ModuleDict()
-        self.frac_heads = nn.ModuleDict()
+        self.heads = nn.ModuleDict()  # one per (command, parameter)
         for command, params in codec.PARAMS.items():
             for p in params:
-                self.bin_heads[head_name(command, p)] = nn.Linear(d, p.bins)
-                self.frac_heads[head_name(command, p)] = nn.Linear(d, 1)
+                self.heads[head_name(command, p)] = TwoStageHead(d, p) if p.cell else OneStageHead(d, p)
 
     def embed(self, commands, values):
         T = commands.shape[1]
@@ -166,6 +163,46 @@ def head_name(command: int, param: codec.Param) -> str:
     return f"{codec.COMMAND_NAMES[command]}_{param.name}"
 
 
+class OneStageHead(nn.Module):
+    """A parameter's bin (classes over all its bins) and the fraction inside the bin."""
+
+    def __init__(self, d: int, param: codec.Param):
+        super().__init__()
+        self.bins = nn.Linear(d, param.bins)
+        self.frac = nn.Linear(d, 1)
+
+    def loss(self, h, bins, fracs):
+        """Summed cross-entropy of the bins and L1 of the fractions."""
+        frac = torch.sigmoid(self.frac(h)).squeeze(1)
+        return F.cross_entropy(self.bins(h), bins, reduction="sum"), (frac - fracs).abs().sum()
+
+
+class TwoStageHead(nn.Module):
+    """A floor-plan position: the cell, then — knowing the cell — the bin inside it and
+    the fraction inside that bin. Training conditions the second stage on the true
+    cell, decoding on the chosen one."""
+
+    def __init__(self, d: int, param: codec.Param):
+        super().__init__()
+        self.param = param
+        self.cells = nn.Linear(d, param.cells)
+        self.embed = nn.Embedding(param.cells, d)
+        self.trunk = nn.Linear(d, d)
+        self.fine = nn.Linear(d, param.fine)
+        self.frac = nn.Linear(d, 1)
+
+    def inside(self, h, cell):
+        """→ (logits of the bins inside `cell`, fraction logit)."""
+        z = torch.relu(self.trunk(h + self.embed(cell)))
+        return self.fine(z), self.frac(z).squeeze(-1)
+
+    def loss(self, h, bins, fracs):
+        cell, fine = self.param.split(bins)
+        fine_logits, frac_logit = self.inside(h, cell)
+        ce = F.cross_entropy(self.cells(h), cell, reduction="sum") + F.cross_entropy(fine_logits, fine, reduction="sum")
+        return ce, (torch.sigmoid(frac_logit) - fracs).abs().sum()
+
+
 # ---------------------------------------------------------------------------------
 # The model and its loss
 
@@ -182,8 +219,8 @@ class SceneScriptModel(nn.Module):
         return self.decoder(commands, values, memory, padding)
 
     def loss(self, hidden, targets) -> tuple[torch.Tensor, dict[str, float]]:
-        """Cross-entropy on the next command and on each used parameter's bin, L1 on the
-        fraction inside the true bin. `targets` are shifted one step: hidden state t
+        """Cross-entropy on the next command and on each used parameter's bin (both stages
+        of a two-stage one), L1 on the fraction inside the true bin. `targets` are shifted one step: hidden state t
         predicts line t + 1."""
         dec = self.decoder
         valid = targets["valid"]  # (B, T) steps that exist
@@ -195,10 +232,8 @@ class SceneScriptModel(nn.Module):
                 continue
             h = hidden[rows]
             for j, p in enumerate(params):
-                name = head_name(command, p)
-                bin_loss = bin_loss + F.cross_entropy(dec.bin_heads[name](h), targets["bins"][rows][:, j], reduction="sum")
-                frac = torch.sigmoid(dec.frac_heads[name](h)).squeeze(1)
-                frac_loss = frac_loss + (frac - targets["fracs"][rows][:, j]).abs().sum()
+                ce, l1 = dec.heads[head_name(command, p)].loss(h, targets["bins"][rows][:, j], targets["fracs"][rows][:, j])
+                bin_loss, frac_loss = bin_loss + ce, frac_loss + l1
                 n += len(h)
         n = max(n, 1)
         total = cmd_loss + bin_loss / n + 4.0 * frac_loss / n

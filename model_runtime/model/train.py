@@ -62,11 +62,12 @@ class Recipe:
     epochs: int = 10
     steps_per_epoch: int = 50
     hard_fraction: float = 0.5  # share of synthetic scenes generated at the "hard" difficulty
+    scene_reuse: int = 1  # examples (each augmented afresh) per generated synthetic scene
 
     def __post_init__(self):
         if self.schedule not in ("cosine", "step", "constant"):
             raise ValueError(f"schedule must be cosine, step or constant, got {self.schedule!r}")
-        for name in ("batch_size", "epochs", "steps_per_epoch", "step_epochs"):
+        for name in ("batch_size", "epochs", "steps_per_epoch", "step_epochs", "scene_reuse"):
             if getattr(self, name) < 1:
                 raise ValueError(f"{name} must be at least 1, got {getattr(self, name)}")
         if not self.lr > 0:
@@ -238,12 +239,13 @@ def _autocast(device: torch.device):
 # Training
 
 
-def make_source(data_dirs, synthetic: bool, synthetic_seeds=data.TRAIN_SEEDS, hard_fraction: float = 0.5):
+def make_source(data_dirs, synthetic: bool, synthetic_seeds=data.TRAIN_SEEDS, hard_fraction: float = 0.5,
+                reuse: int = 1):
     sources = []
     if data_dirs:
         sources.append(data.FolderScenes(data_dirs))
     if synthetic:
-        sources.append(data.SyntheticScenes(*synthetic_seeds, hard_fraction=hard_fraction))
+        sources.append(data.SyntheticScenes(*synthetic_seeds, hard_fraction=hard_fraction, reuse=reuse))
     return sources[0] if len(sources) == 1 else data.MixedScenes(sources)
 
 
@@ -272,7 +274,7 @@ def train(model_cfg: ModelConfig, recipe: Recipe, *, out, data_dirs=None, synthe
         model_cfg = ModelConfig(**state["model_config"])
     elif checkpoint_path.exists():
         raise ValueError(f"{checkpoint_path} exists: pass --resume to continue that run, or another --out")
-    source = make_source(data_dirs, synthetic, synthetic_seeds, recipe.hard_fraction)
+    source = make_source(data_dirs, synthetic, synthetic_seeds, recipe.hard_fraction, recipe.scene_reuse)
 
     _seed_everything(seed + dist.rank)
     model = SceneScriptModel(model_cfg).to(dev)

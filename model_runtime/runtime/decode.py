@@ -1,8 +1,8 @@
 """Greedy decoding with the numpy network: one scene-script line per step until STOP.
 
 Each step: the command by argmax (START is never a target, so it is never chosen),
-then for that command each parameter's bin by argmax and its in-bin fraction by
-sigmoid. The decoded line is fed back as the next input exactly as training feeds the
+then for that command each parameter's bin by argmax — for a two-stage position the
+cell first, then the bin inside that cell — and its in-bin fraction by sigmoid. The decoded line is fed back as the next input exactly as training feeds the
 true one: command embedding + Fourier features of `codec.normalised_values` + step.
 """
 
@@ -14,16 +14,24 @@ from ..model import codec
 from .network import NumpyModel
 
 
-def next_line(command_logits: np.ndarray, parameters) -> codec.Line:
-    """A line from one step's outputs; `parameters(command)` → (bin logits per parameter, fractions)."""
+def next_line(command_logits: np.ndarray, head) -> codec.Line:
+    """A line from one step's outputs. `head(command, j, cell)` evaluates parameter j's
+    head: (bin logits, fraction) for a one-stage parameter; for a two-stage one
+    (cell logits, None) when `cell` is None, else (logits of the bins inside that cell, fraction)."""
     logits = np.array(command_logits, np.float64)
     logits[codec.START] = -np.inf
     command = int(np.argmax(logits))
     if command not in codec.PARAMS:
         return codec.Line(command)
-    bin_logits, fracs = parameters(command)
-    bins = np.array([int(np.argmax(b)) for b in bin_logits])
-    fracs = np.nan_to_num(np.asarray(fracs, np.float64), nan=0.5)  # broken weights must not write NaN into a script
+    params = codec.PARAMS[command]
+    bins, fracs = np.zeros(len(params), np.int64), np.zeros(len(params))
+    for j, p in enumerate(params):
+        first, fracs[j] = head(command, j, None)
+        bins[j] = int(np.argmax(first))
+        if p.cell:
+            inside, fracs[j] = head(command, j, int(bins[j]))
+            bins[j] = bins[j] * p.fine + int(np.argmax(inside))
+    fracs = np.nan_to_num(fracs, nan=0.5)  # broken weights must not write NaN into a script
     return codec.decode_step(command, bins, fracs)
 
 
@@ -50,7 +58,7 @@ def greedy_decode(model: NumpyModel, tokens: np.ndarray, max_len: int | None = N
     line = codec.Line(codec.START)
     for _ in range(steps):
         hidden = model.step(state, line.command, line_values(line))
-        line = next_line(model.command_logits(hidden), lambda c: model.parameters(c, hidden))
+        line = next_line(model.command_logits(hidden), lambda c, j, cell: model.head(c, j, cell, hidden))
         if line.command == codec.STOP:
             break
         lines.append(line)

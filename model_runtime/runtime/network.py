@@ -106,17 +106,20 @@ class NumpyModel:
         self.layers = [_Layer(w, f"decoder.layers.{i}.", d) for i in range(int(cfg["n_layers"]))]
         self.final_norm = (w["decoder.norm.weight"], w["decoder.norm.bias"])
         self.command_head = (np.ascontiguousarray(w["decoder.command_head.weight"].T), w["decoder.command_head.bias"])
-        self.heads = {}  # command → [(bin W, bin b, frac W, frac b)] in parameter order
-        for command, params in codec.PARAMS.items():
-            rows = []
-            for param in params:
-                name = f"{codec.COMMAND_NAMES[command]}_{param.name}"
-                bw, bb = w[f"decoder.bin_heads.{name}.weight"], w[f"decoder.bin_heads.{name}.bias"]
-                if bw.shape[0] != param.bins:
-                    raise ValueError(f"{weights.source}: head {name} has {bw.shape[0]} bins, the codec {param.bins}")
-                rows.append((np.ascontiguousarray(bw.T), bb, w[f"decoder.frac_heads.{name}.weight"][0],
-                             float(w[f"decoder.frac_heads.{name}.bias"][0])))
-            self.heads[command] = rows
+        self.heads = {command: [self._head(w, command, p) for p in params] for command, params in codec.PARAMS.items()}
+
+    @staticmethod
+    def _head(w: Weights, command: int, param: codec.Param) -> dict:
+        """One parameter's head, matrices transposed for x @ W (see model.network's heads)."""
+        p = f"decoder.heads.{codec.COMMAND_NAMES[command]}_{param.name}."
+        lin = lambda name: (np.ascontiguousarray(w[p + name + ".weight"].T), w[p + name + ".bias"])  # noqa: E731
+        first = lin("cells" if param.cell else "bins")
+        if first[0].shape[1] != param.cells:
+            raise ValueError(f"{w.source}: head {p[:-1]} has {first[0].shape[1]} classes, the codec {param.cells}")
+        head = {"first": first, "frac": lin("frac")}
+        if param.cell:
+            head.update(embed=w[p + "embed.weight"], trunk=lin("trunk"), fine=lin("fine"))
+        return head
 
     # -- encoder ---------------------------------------------------------------------
 
@@ -174,10 +177,17 @@ class NumpyModel:
     def command_logits(self, hidden: np.ndarray) -> np.ndarray:
         return hidden @ self.command_head[0] + self.command_head[1]
 
-    def parameters(self, command: int, hidden: np.ndarray) -> tuple[list[np.ndarray], np.ndarray]:
-        """For one command: each parameter's bin logits, and each one's in-bin fraction (sigmoid)."""
-        logits, fracs = [], []
-        for bw, bb, fw, fb in self.heads[command]:
-            logits.append(hidden @ bw + bb)
-            fracs.append(float(hidden @ fw) + fb)
-        return logits, 1.0 / (1.0 + np.exp(-np.array(fracs, np.float64)))
+    def head(self, command: int, j: int, cell: int | None, hidden: np.ndarray):
+        """Parameter j of `command`, as `decode.next_line` asks for it: (bin logits, fraction)
+        for a one-stage parameter; (cell logits, None), or with a cell (bin logits inside it, fraction)."""
+        param, head = codec.PARAMS[command][j], self.heads[command][j]
+        sigmoid = lambda x: float(1.0 / (1.0 + np.exp(-np.float64(x))))  # noqa: E731
+        if not param.cell:
+            (w, b), (fw, fb) = head["first"], head["frac"]
+            return hidden @ w + b, sigmoid((hidden @ fw + fb)[0])
+        if cell is None:
+            w, b = head["first"]
+            return hidden @ w + b, None
+        (tw, tb), (w, b), (fw, fb) = head["trunk"], head["fine"], head["frac"]
+        z = np.maximum((hidden + head["embed"][cell]) @ tw + tb, 0)
+        return z @ w + b, sigmoid((z @ fw + fb)[0])

@@ -51,11 +51,23 @@ def test_scene_round_trips_through_lines_and_targets():
     assert not t["mask"][0].any() and not t["mask"][-1].any()  # START and STOP carry no parameters
 
 
-def test_wall_angle_ignores_direction():
-    a = codec.entity_to_line(Wall(0, (0.0, 0.0, 0.0), (1.0, 1.0, 0.0), 2.5))
-    b = codec.entity_to_line(Wall(0, (1.0, 1.0, 0.0), (0.0, 0.0, 0.0), 2.5))
+def test_a_wall_is_written_the_same_whichever_way_its_file_line_runs():
+    a = codec.entity_to_line(Wall(0, (0.0, 0.0, 0.0), (1.0, 0.2, 0.0), 2.5))
+    b = codec.entity_to_line(Wall(0, (1.0, 0.2, 0.0), (0.0, 0.0, 0.0), 2.5))
     assert a.values == pytest.approx(b.values)
-    assert a.values[2] == pytest.approx(math.pi / 4)
+    assert a.values[:4] == pytest.approx((0.0, 0.0, 1.0, 0.2))  # first corner: smaller along the main axis
+    up = codec.entity_to_line(Wall(0, (3.0, 5.0, 0.0), (3.01, 1.0, 0.0), 2.5))
+    assert up.values[:4] == pytest.approx((3.01, 1.0, 3.0, 5.0))
+
+
+def test_two_stage_positions_split_into_cell_and_bin_inside_it():
+    p = codec.PARAMS[codec.WALL][0]
+    assert p.cell == codec.CELL and p.cells * p.fine == p.bins and p.fine == 64
+    for value in np.random.default_rng(1).uniform(0, codec.EXTENT - 1e-3, 100):
+        k, f = p.encode(value)
+        cell, inside = p.split(k)
+        assert cell == int(value // codec.CELL)  # the cell is the encoder token's cell
+        assert p.decode(cell * p.fine + inside, f) == pytest.approx(value, abs=1e-9)
 
 
 def test_canonical_order_does_not_depend_on_file_order():

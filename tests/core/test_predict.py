@@ -114,8 +114,9 @@ def test_find_scans_names_scene_folders_and_skips_scripts(tmp_path):
 def test_predict_scan_on_an_array_with_random_weights(weights):
     timings = {}
     scene, info = predict_scan(box_room(seed=3), weights=weights / "busy.npz", timings=timings)
-    assert set(timings) == {"read", "preprocess", "encoder", "decoder", "postprocess"}
+    assert set(timings) == {"read", "preprocess", "encoder", "decoder", "postprocess", "refine"}
     assert info["lines"] == 24 and info["hit_length_limit"]
+    assert info["refined"] is not None and "unrefined" in info
     assert sum(info["removed"].values()) + len(scene) >= 1
     assert language.validate(scene) == []
     with pytest.raises(ValueError, match="backend must be one of"):

@@ -90,14 +90,21 @@ def test_decoder_logits_equal_torch_step_by_step(tiny, voxels):
         np.testing.assert_allclose(h, hidden[t].numpy(), atol=1e-4, rtol=1e-4)
         np.testing.assert_allclose(numpy_model.command_logits(h), torch_commands[t], atol=1e-4, rtol=1e-4)
         for command in codec.ENTITY_COMMANDS:
-            bins, fracs = numpy_model.parameters(command, h)
             for j, p in enumerate(codec.PARAMS[command]):
-                name = f"{codec.COMMAND_NAMES[command]}_{p.name}"
+                module = model.decoder.heads[f"{codec.COMMAND_NAMES[command]}_{p.name}"]
                 with torch.no_grad():
-                    expected = model.decoder.bin_heads[name](hidden[t]).numpy()
-                    expected_frac = torch.sigmoid(model.decoder.frac_heads[name](hidden[t])).item()
-                np.testing.assert_allclose(bins[j], expected, atol=1e-4, rtol=1e-4)
-                assert abs(fracs[j] - expected_frac) < 1e-5
+                    if p.cell:  # both stages: the cells, and the bins inside one cell
+                        cell = 3
+                        first, _ = numpy_model.head(command, j, None, h)
+                        np.testing.assert_allclose(first, module.cells(hidden[t]).numpy(), atol=1e-4, rtol=1e-4)
+                        inside, frac = numpy_model.head(command, j, cell, h)
+                        expected, expected_frac = module.inside(hidden[t], torch.tensor(cell))
+                        np.testing.assert_allclose(inside, expected.numpy(), atol=1e-4, rtol=1e-4)
+                        assert abs(frac - torch.sigmoid(expected_frac).item()) < 1e-5
+                    else:
+                        first, frac = numpy_model.head(command, j, None, h)
+                        np.testing.assert_allclose(first, module.bins(hidden[t]).numpy(), atol=1e-4, rtol=1e-4)
+                        assert abs(frac - torch.sigmoid(module.frac(hidden[t])).item()) < 1e-5
 
 
 def _same_lines(a: list[codec.Line], b: list[codec.Line]) -> None:
@@ -175,8 +182,9 @@ def test_weights_errors_are_one_line(tiny, tmp_path):
 def test_next_line_survives_broken_outputs():
     from model_runtime.runtime.decode import next_line
 
-    nan_heads = lambda command: ([np.full(p.bins, np.nan) for p in codec.PARAMS[command]],  # noqa: E731
-                                 [np.nan] * len(codec.PARAMS[command]))
+    def nan_heads(command, j, cell):
+        p = codec.PARAMS[command][j]
+        return np.full(p.fine if cell is not None else p.cells, np.nan), np.nan
     assert next_line(np.full(5, np.nan), nan_heads).command == codec.STOP
     start_wins = np.array([9.0, 0.0, 1.0, 0.0, 0.0])  # START is never a target: the best other command is taken
     line = next_line(start_wins, nan_heads)

@@ -57,6 +57,7 @@ def test_one_scan_writes_the_room_script_and_preview(files, tmp_path):
     text = (out.parent / "room.txt").read_text()
     scene = language.parse(text)  # strict: every line valid
     assert len(scene.walls) > 0 and script.read_text() == text
+    assert all(w.extra.get("confidence") for w in scene.walls)  # refined by default, and scored
     assert len(json.loads((out.parent / "room.json").read_text())) == len(scene)
     assert png.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
     timings = next(line for line in result.stdout.splitlines() if line.startswith("timings:"))
@@ -74,6 +75,20 @@ def test_the_torch_backend_writes_the_same_room(files, tmp_path):
     assert len(torch_scene.walls) == len(numpy_scene.walls) > 0
     for a, b in zip(numpy_scene.walls, torch_scene.walls):
         assert max(abs(x - y) for x, y in zip((*a.a, *a.b), (*b.a, *b.b))) < 1e-3
+
+
+def test_no_refine_writes_the_network_geometry_unscored_in_each_process(files, tmp_path):
+    scans = tmp_path / "scans"
+    scans.mkdir()
+    for name in ("a.ply", "b.ply"):
+        (scans / name).write_bytes((files / "scans" / "room.ply").read_bytes())
+    out = tmp_path / "rooms"
+    result = run_cli(scans, "-o", out, "--jobs", "2", "--no-refine", "--weights", files / "walls.npz")
+    assert result.returncode == 0, result.stderr
+    assert result.stdout.count("(not refined)") == 2, result.stdout  # passed on to both processes
+    for name in ("a", "b"):
+        scene = language.parse((out / f"{name}.txt").read_text())
+        assert scene.walls and not any("confidence" in e.extra for e in scene.entities)
 
 
 def test_a_blend_keeps_the_scan_beside_the_room(files, tmp_path):

@@ -1,0 +1,44 @@
+"""A floor-plan grid over the points, so that each wall looks only at the points near it.
+
+Refining an apartment asks for the points near each of ~40 walls and openings; a
+bucket grid turns each ask into a gather of a few cells instead of a pass over every
+point. numpy only.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+CELL = 0.5  # m
+
+
+class PointGrid:
+    def __init__(self, xyz: np.ndarray, cell: float = CELL):
+        self.xyz = np.asarray(xyz, np.float64).reshape(-1, 3)
+        self.cell = cell
+        if len(self.xyz) == 0:
+            self.origin, self.shape = np.zeros(2), (1, 1)
+            self.order, self.starts = np.zeros(0, np.int64), np.zeros(2, np.int64)
+            return
+        self.origin = self.xyz[:, :2].min(0)
+        ij = np.floor((self.xyz[:, :2] - self.origin) / cell).astype(np.int64)
+        self.shape = (int(ij[:, 0].max()) + 1, int(ij[:, 1].max()) + 1)
+        key = ij[:, 0] * self.shape[1] + ij[:, 1]
+        self.order = np.argsort(key, kind="stable")
+        self.starts = np.searchsorted(key[self.order], np.arange(self.shape[0] * self.shape[1] + 1))
+
+    def near_segment(self, a, b, reach: float) -> np.ndarray:
+        """Indices of the points whose cells lie within `reach` of the segment a–b's bounding box."""
+        if len(self.order) == 0:
+            return np.zeros(0, np.int64)
+        lo = (np.minimum(a[:2], b[:2]) - reach - self.origin) / self.cell
+        hi = (np.maximum(a[:2], b[:2]) + reach - self.origin) / self.cell
+        i0, j0 = max(0, math.floor(lo[0])), max(0, math.floor(lo[1]))
+        i1, j1 = min(self.shape[0] - 1, math.floor(hi[0])), min(self.shape[1] - 1, math.floor(hi[1]))
+        if i1 < i0 or j1 < j0:
+            return np.zeros(0, np.int64)
+        parts = [self.order[self.starts[i * self.shape[1] + j0]: self.starts[i * self.shape[1] + j1 + 1]]
+                 for i in range(i0, i1 + 1)]  # one row of cells is one contiguous run of the sort
+        return np.concatenate(parts) if parts else np.zeros(0, np.int64)

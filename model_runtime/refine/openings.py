@@ -1,0 +1,129 @@
+"""Doors and windows fitted to the scan: the hole in the points of their refined wall.
+
+Around the predicted opening, the wall's points are projected onto the wall (position
+along it, height). Across the middle of the opening's height the empty stretch around
+its centre gives the left and right edges; across the middle of its width, the bottom
+and top. A door's bottom is the floor. An interior door stays centred between its two
+walls. An opening whose hole is not found (or is far from the prediction) keeps the
+model's values.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, replace
+
+import numpy as np
+
+from ..language import Door, Opening, Wall
+from .fitting import empty_run
+from .grid import PointGrid
+
+FACE_BAND = 0.03  # m: points this close to a wall's face belong to it
+SEARCH = 0.8  # m: how far beyond the predicted edges the search for the real ones reaches
+MIN_BIN, MAX_BIN = 0.01, 0.15  # m: histogram bins, chosen from the wall's point density
+POINTS_PER_BIN = 4.0  # the density a bin should see on a wall without a hole
+
+
+@dataclass
+class OpeningFit:
+    opening: Opening
+    edges_found: int  # of 4 (a door's bottom counts as found: it is the floor)
+    emptiness: float  # share of the fitted rectangle with no points in it
+
+
+def _run(values: np.ndarray, centre: float, width: float, bin_size: float) -> tuple[float, float] | None:
+    """The empty stretch around `centre` in one row, if its width is plausible for the prediction."""
+    lo, hi = centre - width / 2 - SEARCH, centre + width / 2 + SEARCH
+    run = empty_run(values, centre, lo, hi, bin_size)
+    if run is None:
+        return None
+    if not 0.5 * width < run[1] - run[0] < 1.6 * width or abs((run[0] + run[1]) / 2 - centre) > max(0.3, width / 2):
+        return None
+    return run
+
+
+def _axes(wall: Wall):
+    a, b = np.array(wall.a[:2], float), np.array(wall.b[:2], float)
+    u = (b - a) / max(float(np.linalg.norm(b - a)), 1e-9)
+    return a, u, np.array([-u[1], u[0]])
+
+
+def fit_opening(grid: PointGrid, opening: Opening, wall: Wall, behind: Wall | None, density: float) -> OpeningFit:
+    """`wall` and `behind` (a door's second wall, or None) are the refined walls; `density`
+    the wall's points per square metre.
+
+    The edges are read on each face of the wall on its own, from the points within
+    FACE_BAND of it: a glazing frame set into the reveal, or an open door leaf, stands
+    inside the hole but off the faces. Where both faces of a door show the hole, the
+    wider reading is the hole (what stands in a hole only ever narrows it)."""
+    a, u, n = _axes(wall)
+    centre = np.array(opening.position[:2], float)
+    reach = opening.width / 2 + SEARCH
+    xyz = grid.xyz[grid.near_segment(centre - u * reach, centre + u * reach, 0.4)]
+    rel = xyz[:, :2] - a
+    s, d, z = rel @ u, rel @ n, xyz[:, 2]
+    far = float((np.array(behind.a[:2]) - a) @ n) if behind is not None else 0.0  # the second face, either side
+    faces = [np.abs(d) < FACE_BAND] + ([np.abs(d - far) < FACE_BAND] if behind is not None else [])
+
+    centre_s = float((centre - a) @ u)
+    centre_z, width, height = float(opening.position[2]), opening.width, opening.height
+    base = min(wall.a[2], wall.b[2])
+    is_door = isinstance(opening, Door)
+    found = 0
+
+    # Left and right: per face, the median over three rows across the middle of the height.
+    bin_s = float(np.clip(POINTS_PER_BIN / max(density * height / 4, 1e-6), MIN_BIN, MAX_BIN))
+    sides = []
+    for face in faces:
+        fs, fz = s[face], z[face]
+        runs = [_run(fs[np.abs(fz - row) < height / 8], centre_s, width, bin_s)
+                for row in centre_z + height * np.array([-0.25, 0.0, 0.25])]
+        runs = [r for r in runs if r is not None]
+        if runs:
+            sides.append((float(np.median([r[0] for r in runs])), float(np.median([r[1] for r in runs]))))
+    if sides:
+        left, right = min(r[0] for r in sides), max(r[1] for r in sides)
+        found += 2
+    else:
+        left, right = centre_s - width / 2, centre_s + width / 2
+
+    # Bottom and top: per face, the median over three columns across the middle of the width.
+    bin_z = float(np.clip(POINTS_PER_BIN / max(density * (right - left) / 4, 1e-6), MIN_BIN, MAX_BIN))
+    bottom, top = centre_z - height / 2, centre_z + height / 2
+    lo, hi = (base - 0.02 if is_door else bottom - SEARCH), top + SEARCH
+    ends = []
+    for face in faces:
+        fs, fz = s[face], z[face]
+        runs = []
+        for col in (left + right) / 2 + (right - left) * np.array([-0.25, 0.0, 0.25]):
+            run = empty_run(fz[np.abs(fs - col) < (right - left) / 8], centre_z, lo, hi, bin_z, open_start=is_door)
+            if run is not None and 0.5 * height < run[1] - (base if is_door else run[0]) < 1.6 * height:
+                runs.append(run)
+        if runs:
+            ends.append((float(np.median([r[0] for r in runs])), float(np.median([r[1] for r in runs]))))
+    if ends:
+        bottom, top = min(e[0] for e in ends), max(e[1] for e in ends)
+        found += 2
+    elif is_door:  # the top was not seen; the bottom is the floor all the same
+        found += 1
+    if is_door:
+        bottom = base
+
+    on_faces = np.logical_or.reduce(faces)
+    emptiness = _emptiness(s[on_faces], z[on_faces], left, right, bottom, top, bin_s)
+    mid = (left + right) / 2
+    across = far / 2 if behind is not None else 0.0  # an interior door is written between its walls
+    xy = a + mid * u + across * n
+    refined = replace(opening, position=(float(xy[0]), float(xy[1]), float((bottom + top) / 2)),
+                      width=float(right - left), height=float(top - bottom))
+    return OpeningFit(refined, found, emptiness)
+
+
+def _emptiness(s: np.ndarray, z: np.ndarray, left: float, right: float, bottom: float, top: float, cell: float) -> float:
+    """Share of the rectangle's cells with no point in them."""
+    inside = (s > left) & (s < right) & (z > bottom) & (z < top)
+    nu, nz = max(1, int((right - left) / cell)), max(1, int((top - bottom) / cell))
+    occupied = np.zeros((nu, nz), bool)
+    occupied[np.minimum(((s[inside] - left) / cell).astype(int), nu - 1),
+             np.minimum(((z[inside] - bottom) / cell).astype(int), nz - 1)] = True
+    return 1.0 - float(occupied.mean())

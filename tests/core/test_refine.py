@@ -1,0 +1,168 @@
+"""Refinement: predicted walls and openings fitted to the scan's points, with a confidence each."""
+
+import math
+from dataclasses import replace
+
+import numpy as np
+import pytest
+
+from model_runtime import geometry, language
+from model_runtime.language import Door, Scene, Wall, Window
+from model_runtime.metrics import score_scene
+from model_runtime.refine import RefineOptions, confidence, refine_scene
+from model_runtime.refine.fitting import empty_run, fit_line
+from model_runtime.synth import generate_scene
+
+
+def _plane_points(rng, a, b, z0, z1, step=0.02, noise=0.003, holes=()):
+    """Points on the vertical rectangle a→b × [z0, z1], less the holes ((s0, s1, z0, z1) along a→b)."""
+    a, b = np.array(a, float), np.array(b, float)
+    length = np.linalg.norm(b - a)
+    s, z = np.meshgrid(np.arange(0, length, step), np.arange(z0, z1, step))
+    s, z = s.ravel(), z.ravel()
+    keep = np.ones(len(s), bool)
+    for h in holes:
+        keep &= ~((s > h[0]) & (s < h[1]) & (z > h[2]) & (z < h[3]))
+    u = (b - a) / length
+    xy = a + s[keep, None] * u
+    pts = np.c_[xy, z[keep]]
+    return pts + rng.normal(0, noise, pts.shape)
+
+
+def _box_room(rng, door=None):
+    """A 4 × 3 m room, 2.5 m high, with floor and ceiling points; a door hole in the south wall."""
+    corners = [(0, 0), (4, 0), (4, 3), (0, 3)]
+    parts = []
+    for i in range(4):
+        holes = [door] if (door and i == 0) else []
+        parts.append(_plane_points(rng, corners[i], corners[(i + 1) % 4], 0.0, 2.5, holes=holes))
+    gx, gy = np.meshgrid(np.arange(0.05, 3.95, 0.05), np.arange(0.05, 2.95, 0.05))
+    for z in (0.0, 2.5):
+        parts.append(np.c_[gx.ravel(), gy.ravel(), np.full(gx.size, z)] + rng.normal(0, 0.003, (gx.size, 3)))
+    walls = [Wall(i, (*corners[i], 0.0), (*corners[(i + 1) % 4], 0.0), 2.5) for i in range(4)]
+    return np.concatenate(parts), walls
+
+
+def _shifted(wall: Wall, dx: float, dy: float, dh: float = 0.0) -> Wall:
+    return replace(wall, a=(wall.a[0] + dx, wall.a[1] + dy, wall.a[2]), b=(wall.b[0] + dx, wall.b[1] + dy, wall.b[2]),
+                   height=wall.height + dh)
+
+
+def test_walls_snap_to_their_surfaces_and_corners_meet():
+    rng = np.random.default_rng(0)
+    xyz, truth = _box_room(rng)
+    moved = [_shifted(truth[0], 0.03, -0.12, 0.1), _shifted(truth[1], 0.15, 0.05), _shifted(truth[2], -0.06, 0.09, -0.12),
+             _shifted(truth[3], -0.1, -0.04)]
+    refined, report = refine_scene(Scene(walls=moved), xyz)
+    assert report.walls_refined == 4 and not report.kept
+    for got, want in zip(refined.walls, truth):
+        for p, q in ((got.a, want.a), (got.b, want.b)):
+            assert math.dist(p[:2], q[:2]) < 0.01  # corners where the walls' fitted lines cross
+        assert abs(got.height - want.height) < 0.02 and abs(geometry.wall_base(got)) < 0.01
+        assert 0.5 < confidence(got) <= 1.0
+    assert len(geometry.find_rooms(refined.walls)) == 1  # still one closed room
+
+
+def test_a_door_hole_is_found_and_its_bottom_is_the_floor():
+    rng = np.random.default_rng(1)
+    xyz, walls = _box_room(rng, door=(1.5, 2.4, -1.0, 2.1))  # 0.9 m wide, 2.1 m high, 1.5 m from the corner
+    predicted = Door(1000, 0, -1, (2.05, 0.0, 1.0), 0.7, 1.9)
+    refined, report = refine_scene(Scene(walls=walls, doors=[predicted]), xyz)
+    door = refined.doors[0]
+    assert report.openings_refined == 1
+    assert door.position[0] == pytest.approx(1.95, abs=0.02)
+    assert door.width == pytest.approx(0.9, abs=0.03) and door.height == pytest.approx(2.1, abs=0.03)
+    floor = geometry.wall_base(refined.wall_by_id()[0])
+    assert door.position[2] - door.height / 2 == pytest.approx(floor, abs=1e-6) and abs(floor) < 0.01  # on the floor
+    assert confidence(door) > 0.5
+
+
+def test_refinement_brings_perturbed_ground_truth_close_on_a_synthetic_scene():
+    synth = generate_scene(1_500_200)
+    rng = np.random.default_rng(2)
+    moved = Scene(walls=[_shifted(w, *rng.normal(0, 0.04, 2)) for w in synth.scene.walls],
+                  doors=synth.scene.doors, windows=synth.scene.windows)
+    before = score_scene(moved, synth.scene).classes["wall"]
+    refined, _ = refine_scene(moved, synth.xyz[synth.good])
+    after = score_scene(refined, synth.scene).classes["wall"]
+    assert language.validate(refined) == []
+    assert np.median(after.matched) < 0.02 < np.median(before.matched)
+    assert after.f1(0.05) >= 0.9 > before.f1(0.05)
+
+
+def test_a_wall_without_points_keeps_the_models_values():
+    rng = np.random.default_rng(3)
+    xyz, walls = _box_room(rng)
+    far = Wall(9, (10.0, 10.0, 0.0), (12.0, 10.0, 0.0), 2.5)
+    refined, report = refine_scene(Scene(walls=[*walls, far]), xyz)
+    kept = refined.wall_by_id()[9]
+    assert (kept.a, kept.b, kept.height) == (far.a, far.b, far.height)
+    assert confidence(kept) == 0.0
+    assert any("wall 9" in reason for reason in report.kept)
+
+
+def test_only_the_chosen_entities_move_and_the_others_stay_byte_identical():
+    rng = np.random.default_rng(4)
+    xyz, truth = _box_room(rng)
+    walls = [replace(w, extra={"confidence": "0.50"}) for w in truth]
+    walls[1] = _shifted(walls[1], 0.2, 0.0)  # dragged off its surface
+    walls.append(Wall(7, (10.0, 0.0, 0.0), (12.0, 0.0, 0.0), 2.5))  # far away, untouched
+    refined, report = refine_scene(Scene(walls=walls), xyz, RefineOptions(band=0.5, only={1}))
+    got = refined.wall_by_id()
+    assert abs(got[1].a[0] - 4.0) < 0.01 and abs(got[1].b[0] - 4.0) < 0.01
+    assert got[7] == walls[4]
+    assert got[3] == walls[3]  # shares no corner with wall 1
+    assert got[0].b[0] == pytest.approx(4.0, abs=0.01)  # wall 1's neighbours follow its corners
+    assert got[0].extra == {"confidence": "0.50"}  # their score was not recomputed
+
+
+@pytest.mark.parametrize("points", [np.zeros((0, 3)), np.full((50, 3), np.nan), np.array([[1.0, 2.0, np.inf]])])
+def test_no_usable_points_changes_nothing(points):
+    rng = np.random.default_rng(5)
+    _, walls = _box_room(rng)
+    refined, report = refine_scene(Scene(walls=walls, windows=[Window(2000, 1, -1, (4.0, 1.5, 1.5), 1.0, 1.0)]), points)
+    assert [(w.a, w.b, w.height) for w in refined.walls] == [(w.a, w.b, w.height) for w in walls]
+    assert report.walls_refined == 0 and language.validate(refined) == []
+
+
+def test_a_crowded_cloud_stays_within_time_and_memory():
+    rng = np.random.default_rng(6)
+    xyz, walls = _box_room(rng)
+    many = np.concatenate([xyz, rng.uniform([-50, -50, -5], [50, 50, 5], (2_000_000, 3))])  # far clutter
+    refined, _ = refine_scene(Scene(walls=walls), many)
+    assert all(math.dist(w.a[:2], v.a[:2]) < 0.02 for w, v in zip(refined.walls, walls))
+
+
+def test_confidence_is_a_field_plain_readers_keep():
+    rng = np.random.default_rng(7)
+    xyz, walls = _box_room(rng)
+    refined, _ = refine_scene(Scene(walls=walls), xyz)
+    text = language.format(refined)
+    assert "confidence=" in text
+    back = language.parse(text)
+    assert [w.extra["confidence"] for w in back.walls] == [w.extra["confidence"] for w in refined.walls]
+
+
+def test_open3d_proposes_the_same_planes_as_numpy():
+    pytest.importorskip("open3d")
+    synth = generate_scene(1_500_201)
+    rng = np.random.default_rng(8)
+    moved = Scene(walls=[_shifted(w, *rng.normal(0, 0.04, 2)) for w in synth.scene.walls],
+                  doors=synth.scene.doors, windows=synth.scene.windows)
+    a, _ = refine_scene(moved, synth.xyz[synth.good], RefineOptions(use_open3d=False))
+    b, _ = refine_scene(moved, synth.xyz[synth.good], RefineOptions(use_open3d=True))
+    for w, v in zip(a.walls, b.walls):
+        assert math.dist(w.a, v.a) < 0.001 and math.dist(w.b, v.b) < 0.001
+
+
+def test_fit_line_ignores_clutter_and_empty_run_finds_edges():
+    rng = np.random.default_rng(9)
+    s = rng.uniform(0, 4, 400)
+    xy = np.c_[s, 0.002 * s + rng.normal(0, 0.003, 400)]
+    clutter = np.c_[rng.uniform(0, 4, 80), rng.uniform(0.05, 0.3, 80)]
+    fit = fit_line(np.concatenate([xy, clutter]), np.array([0.0, 0.05]), np.array([1.0, 0.0]))
+    assert abs(fit.offset(np.array([2.0, 0.004]))) < 0.003
+    values = np.r_[np.arange(0.0, 1.0, 0.01), np.arange(1.8, 3.0, 0.01)]
+    assert empty_run(values, 1.4, 0.0, 3.0, 0.02) == pytest.approx((0.99, 1.8), abs=1e-9)
+    assert empty_run(values, 0.5, 0.0, 3.0, 0.02) is None  # the centre sits on points
+    assert empty_run(np.zeros(0), 0.5, 0.0, 3.0, 0.02) is None  # no points: no edge seen
