@@ -20,11 +20,13 @@ import numpy as np
 
 from . import language
 from .pointcloud import CloudReadError, PointCloud, cloud_extension, preprocess, read_cloud
+from .pointcloud.preprocess import VOXEL_SIZE
 from .pointcloud.readers import add_reader_arguments, reader_options
 
 DEFAULT_WEIGHTS = Path(__file__).parent / "weights" / "scenescript_small.npz"
 BACKENDS = ("numpy", "torch")
-STAGES = ("read", "preprocess", "encoder", "decoder", "postprocess", "refine")
+STAGES = ("read", "preprocess", "encoder", "decoder", "postprocess", "refine", "geometric")
+METHODS = ("network", "geometric", "hybrid")  # see model_runtime.geometric and model_runtime.hybrid
 SCENE_POINTS = "semidense_points.csv.gz"  # the dataset's scan inside a scene folder
 SCENE_SCRIPT = "ase_scene_language.txt"  # its ground truth: never a scan
 
@@ -72,14 +74,16 @@ class Backend:
 
 def predict_scan(path_or_cloud, *, weights=None, backend: str = "numpy", max_len: int | None = None,
                  timings: dict | None = None, up: str = "auto", progress=None,
-                 reader_options: dict | None = None, refine: bool = True):
+                 reader_options: dict | None = None, refine: bool = True, method: str = "network"):
     """A scan (a file path, a PointCloud or an (N, 3) array) → (Scene in the scan's frame, info).
 
     `weights`: an .npz path (the shipped one when None) or a loaded `Backend` (reused
     across scans; `backend` is then ignored). `timings` (a dict) receives the seconds
     per stage; `reader_options` go to `read_cloud` (e.g. the Aria thresholds). `refine`
     fits the predicted geometry to the scan's points and scores each entity's
-    confidence (`model_runtime.refine`).
+    confidence (`model_runtime.refine`). `method`: "network" (the network's layout),
+    "geometric" (from the points alone, no weights needed: `model_runtime.geometric`)
+    or "hybrid" (both, and the better supported: `model_runtime.hybrid`).
     `progress(fraction, message)`, if given, is called after each stage and each decoded line; returning False (or raising Cancelled) stops the prediction with
     Cancelled. Raises ValueError (CloudReadError for unreadable scans) with a one-line message."""
     from .model.features import voxel_input
@@ -102,9 +106,15 @@ def predict_scan(path_or_cloud, *, weights=None, backend: str = "numpy", max_len
         if progress is not None and progress(fraction, message) is False:
             raise Cancelled("cancelled")
 
-    tell(0.0, "loading the weights")
-    model = weights if isinstance(weights, Backend) else Backend(weights, backend)
+    if method not in METHODS:
+        raise ValueError(f"method must be one of {', '.join(METHODS)}, not {method!r}")
+    uses_network = method != "geometric"
+    tell(0.0, "loading the weights" if uses_network else "reading the scan")
+    model = None
+    if uses_network:
+        model = weights if isinstance(weights, Backend) else Backend(weights, backend)
     clock = time.perf_counter()  # loading the weights is not the scan's time
+    timings.update({stage: 0.0 for stage in STAGES})
     if isinstance(path_or_cloud, (str, Path)):
         cloud = read_cloud(path_or_cloud, **(reader_options or {}))
     elif isinstance(path_or_cloud, PointCloud):
@@ -112,34 +122,55 @@ def predict_scan(path_or_cloud, *, weights=None, backend: str = "numpy", max_len
     else:
         cloud = np.asarray(path_or_cloud, np.float32)
     lap("read", 0.05, "read the scan")
-    prepared = preprocess(cloud, voxel_size=model.voxel_size, up=up)
-    voxels = voxel_input(prepared.cloud.xyz, model.voxel_size)
-    if len(voxels.coords) == 0:
-        raise ValueError("no points within the network's frame (a storey of at most 25.6 m × 25.6 m)")
-    lap("preprocess", 0.15, f"{len(voxels.coords):,} voxels")
-    memory = model.encode(voxels)
-    lap("encoder", 0.30, "encoded the scan")
-    steps = min(max_len or model.max_len, model.max_len)
-    # Decoding is most of the time: its share of the bar moves one line at a time.
-    lines = model.decode(memory, steps,
-                         lambda step, total: tell(0.30 + 0.65 * step / total, f"decoding: line {step}"))
-    lap("decoder", 0.95, f"decoded {len(lines)} lines")
-    scene, report = clean_scene(codec.lines_to_scene(lines))
-    lap("postprocess", 0.96, "cleaned the scene")
-    unrefined, refined = scene, None
-    if refine:
-        scene, refined = refine_scene(scene, prepared.cloud.xyz.astype(np.float64) + SHIFT)  # in the network frame
-    lap("refine", 0.99, "fitted to the scan" if refine else "not refined")
+    prepared = preprocess(cloud, voxel_size=model.voxel_size if model else VOXEL_SIZE, up=up)
+    points = prepared.cloud.xyz.astype(np.float64) + SHIFT  # the network frame, where both methods work
+    report, lines, steps, memory, refined, choice = CleanReport(), [], 0, None, None, None
+    if uses_network:
+        voxels = voxel_input(prepared.cloud.xyz, model.voxel_size)
+        if len(voxels.coords) == 0:
+            raise ValueError("no points within the network's frame (a storey of at most 25.6 m × 25.6 m)")
+        lap("preprocess", 0.15, f"{len(voxels.coords):,} voxels")
+        memory = model.encode(voxels)
+        lap("encoder", 0.30, "encoded the scan")
+        steps = min(max_len or model.max_len, model.max_len)
+        # Decoding is most of the time: its share of the bar moves one line at a time.
+        lines = model.decode(memory, steps,
+                             lambda step, total: tell(0.30 + 0.6 * step / total, f"decoding: line {step}"))
+        lap("decoder", 0.90, f"decoded {len(lines)} lines")
+        scene, report = clean_scene(codec.lines_to_scene(lines))
+        lap("postprocess", 0.91, "cleaned the scene")
+        unrefined = scene
+        if refine or method == "hybrid":  # the hybrid rule compares fitted scenes
+            scene, refined = refine_scene(scene, points)
+        lap("refine", 0.95, "fitted to the scan" if refined else "not refined")
+    else:
+        lap("preprocess", 0.15, f"{len(prepared.cloud):,} points")
+    if method != "network":
+        from . import geometric, hybrid
+
+        found, _ = geometric.reconstruct(points)
+        if method == "geometric":
+            scene = unrefined = found
+        else:
+            network_scene = scene
+            scene, choice = hybrid.choose(network_scene, found)
+        lap("geometric", 0.99, f"{len(found.walls)} walls from the points alone")
     up_axis = prepared.frame.up if prepared.frame is not None else "z"
+    if choice is not None:  # both candidates, for comparisons (benchmarks), in the scan's frame
+        choice["scenes"] = {"network": network_scene_to_scan(network_scene, CleanReport(), prepared.to_scan, up_axis),
+                            "geometric": network_scene_to_scan(found, CleanReport(), prepared.to_scan, up_axis)}
     scene = network_scene_to_scan(scene, report, prepared.to_scan, up_axis)
     tell(1.0, "done")
     info = {
-        "backend": model.name, "weights": str(model.path), "points": len(prepared.cloud),
-        "voxels": len(voxels.coords), "tokens": int(len(memory) if model.name == "numpy" else memory[0].shape[1]),
-        "lines": len(lines), "hit_length_limit": len(lines) >= steps, "removed": report.as_dict(),
+        "method": method, "hybrid": choice,
+        "backend": model.name if model else None, "weights": str(model.path) if model else None,
+        "points": len(prepared.cloud),
+        "voxels": len(voxels.coords) if model else 0,
+        "tokens": 0 if memory is None else int(len(memory) if model.name == "numpy" else memory[0].shape[1]),
+        "lines": len(lines), "hit_length_limit": bool(steps) and len(lines) >= steps, "removed": report.as_dict(),
         "refined": refined.as_dict() if refined is not None else None,
         # the network's own geometry, for comparisons (benchmarks): the scene before refinement
-        "unrefined": network_scene_to_scan(unrefined, CleanReport(), prepared.to_scan, up_axis) if refine else scene,
+        "unrefined": network_scene_to_scan(unrefined, CleanReport(), prepared.to_scan, up_axis),
         "warnings": list(prepared.warnings) + report.notes, "timings": dict(timings),
     }
     if info["hit_length_limit"]:
@@ -160,6 +191,8 @@ def add_arguments(parser) -> None:
     parser.add_argument("--weights", type=Path, default=None, help=f"an .npz of weights (default {DEFAULT_WEIGHTS})")
     parser.add_argument("--max-len", type=int, default=None, help="most decoder steps (default: the model's)")
     parser.add_argument("--up", default="auto", help="the scan's up axis: auto, z, y, x, -z, -y, -x")
+    parser.add_argument("--method", choices=METHODS, default="network",
+                        help="network (default), geometric (from the points alone, no weights) or hybrid")
     parser.add_argument("--no-refine", dest="refine", action="store_false",
                         help="write the network's geometry as it is, not fitted to the scan's points")
     add_reader_arguments(parser)
@@ -208,8 +241,10 @@ def run(args) -> int:
     single_file = len(scans) == 1 and args.out.suffix == ".txt"
     try:
         started = time.perf_counter()
-        backend = Backend(args.weights, args.backend)
-        print(f"weights {backend.path} on {backend.name} ({time.perf_counter() - started:.2f} s to load)")
+        backend = None
+        if args.method != "geometric":  # the geometric method needs no weights
+            backend = Backend(args.weights, args.backend)
+            print(f"weights {backend.path} on {backend.name} ({time.perf_counter() - started:.2f} s to load)")
         (args.out.parent if single_file else args.out).mkdir(parents=True, exist_ok=True)
     except (OSError, ValueError) as exc:
         print(f"error: {exc}", file=sys.stderr)
@@ -218,7 +253,7 @@ def run(args) -> int:
     for path, name in scans:
         try:
             scene, info = predict_scan(path, weights=backend, max_len=args.max_len, up=args.up,
-                                       reader_options=reader_options(args), refine=args.refine)
+                                       reader_options=reader_options(args), refine=args.refine, method=args.method)
             target = args.out if single_file else args.out / f"{name}.txt"
             target.write_text(language.format(scene), encoding="utf-8")
         except (OSError, ValueError, MemoryError) as exc:  # CloudReadError is a ValueError
@@ -228,6 +263,10 @@ def run(args) -> int:
             continue
         print(f"{path} → {target}: {len(scene.walls)} walls, {len(scene.doors)} doors, "
               f"{len(scene.windows)} windows | {_format_timings(info['timings'])}")
+        if info["hybrid"]:
+            support = info["hybrid"]["support"]
+            print(f"  hybrid: took the {info['hybrid']['chosen']} scene (support network {support['network']:.1f}, "
+                  f"geometric {support['geometric']:.1f})")
         for warning in info["warnings"]:
             print(f"  note: {warning}")
     print(f"{len(scans) - failed} of {len(scans)} scans reconstructed" + (f", {failed} failed" if failed else ""))

@@ -1,5 +1,6 @@
 """Headless use: `blender -c scenescript build room.txt -o room.glb`, and
-`blender -c scenescript reconstruct scan.ply -o room.glb` (the network writes the script).
+`blender -c scenescript reconstruct scan.ply -o room.glb [--method network|geometric|hybrid]`
+(the network, the points alone or both write the script).
 
 The same handler serves `python -m scenescript_addon build …` (the bpy module), so
 both take the same arguments and give the same exit codes:
@@ -25,6 +26,7 @@ from model_runtime import language, predict
 from model_runtime.pointcloud.readers import add_reader_arguments, reader_flags, reader_options
 
 from . import build, export
+from .reconstruct import fit_summary, method_summary, no_walls_reason, uses_weights
 
 COMMAND_ID = "scenescript"
 PREVIEW_SIZE = (800, 600)
@@ -63,8 +65,9 @@ def build_parser() -> argparse.ArgumentParser:
     build_command.add_argument("--skip-bad-lines", action="store_true",
                        help="leave out bad lines (reported on stderr) instead of failing")
     reconstruct_command = commands.add_parser(
-        "reconstruct", help="reconstruct scans into rooms (the network writes the script) and write them out",
-        description="Reconstruct SCAN with the network, build its script into a room and write it to OUT "
+        "reconstruct", help="reconstruct scans into rooms (the network, the points alone or both) and write them out",
+        description="Reconstruct SCAN (--method: the network, the points alone, or both), build its script "
+                    "into a room and write it to OUT "
                     f"({', '.join(_output_extensions())}), with the script (.txt) and entities (.json) beside it. "
                     "Several scans or a folder: OUT is a folder, and each scan gets <name>.<format> there.")
     reconstruct_command.add_argument("scans", metavar="SCAN", nargs="+",
@@ -75,6 +78,10 @@ def build_parser() -> argparse.ArgumentParser:
     _add_room_arguments(reconstruct_command)
     reconstruct_command.add_argument("--format", default=".glb", metavar="EXT",
                                      help="file type for each scan when OUT is a folder (default: .glb)")
+    reconstruct_command.add_argument("--method", choices=predict.METHODS, default="network",
+                                     help="network (default): the trained network's layout, fitted to the scan; "
+                                          "geometric: from the points alone, no weights needed; "
+                                          "hybrid: both, the one the scan supports better")
     reconstruct_command.add_argument("--backend", choices=predict.BACKENDS, default="numpy",
                                      help="the network's implementation (default: numpy)")
     reconstruct_command.add_argument("--weights", metavar="W.npz",
@@ -322,24 +329,22 @@ def reconstruct_one(args, scan: Path, name: str, output: Path, made_folders: lis
 
     timings: dict = {}
     started = time.perf_counter()
-    try:
-        backend = backend or predict.Backend(args.weights, args.backend)
-    except ValueError as exc:  # no weights, bad weights, no torch: not the scan's fault
-        raise UserError(str(exc)) from None
+    if uses_weights(args.method):  # the geometric method never loads them: no weights file needed
+        backend = backend or load_backend(args)
     load_s = time.perf_counter() - started
     try:
         started = time.perf_counter()
         cloud = read_cloud(scan, **reader_options(args))
         read_s = time.perf_counter() - started
-        scene, info = predict.predict_scan(cloud, weights=backend, up=args.up, timings=timings, refine=args.refine)
+        scene, info = predict.predict_scan(cloud, weights=backend, up=args.up, timings=timings, refine=args.refine,
+                                           method=args.method)
     except predict.CloudReadError as exc:  # names the file already
         raise UserError(str(exc)) from None
     except (ValueError, OSError, MemoryError) as exc:
         raise UserError(f"{scan.name}: {getattr(exc, 'strerror', None) or exc}") from None
     timings["read"] = read_s  # the cloud was read here (it also goes into the .blend)
     if not scene.walls:
-        raise UserError(f"{scan.name}: the network found no walls in {info['points']:,} points "
-                        "(are these the right weights for this scan?)")
+        raise UserError(f"{scan.name}: {no_walls_reason(info)}")
     script_text = language.format(scene)
     started = time.perf_counter()
     written = write_room(scene, name=name, source=scan.name, output=output, preview=preview,
@@ -353,12 +358,20 @@ def reconstruct_one(args, scan: Path, name: str, output: Path, made_folders: lis
         print(path)
     for warning in info["warnings"]:
         print(f"  note: {warning}")
-    refined = info.get("refined")
-    fitted = f"fitted to the scan: {refined['walls_refined']} walls, {refined['openings_refined']} openings" \
-        if refined else "not refined"
-    print(f"{scan} → {output.name}: {len(scene.walls)} walls, {len(scene.doors)} doors, "
-          f"{len(scene.windows)} windows ({fitted})")
-    print(f"timings: {predict._format_timings(timings)} | weights {load_s:.2f} s, build + write {write_s:.2f} s")
+    print(f"{scan} → {output.name}: {method_summary(info).lower()}: {len(scene.walls)} walls, "
+          f"{len(scene.doors)} doors, {len(scene.windows)} windows ({fit_summary(info)})")
+    if info["hybrid"]:
+        support = info["hybrid"]["support"]
+        print(f"  hybrid: support network {support['network']:.1f}, geometric {support['geometric']:.1f}")
+    weights = f"weights {load_s:.2f} s, " if backend is not None else ""
+    print(f"timings: {predict._format_timings(timings)} | {weights}build + write {write_s:.2f} s")
+
+
+def load_backend(args) -> predict.Backend:
+    try:
+        return predict.Backend(args.weights, args.backend)
+    except ValueError as exc:  # no weights, bad weights, no torch: not the scan's fault
+        raise UserError(str(exc)) from None
 
 
 def reconstruct_many(args, paths: list[Path]) -> int:
@@ -390,11 +403,8 @@ def reconstruct_many(args, paths: list[Path]) -> int:
 
 
 def _reconstruct_here(args, targets) -> list[tuple[Path, str]]:
-    """One scan after another in this process (the weights loaded once)."""
-    try:
-        backend = predict.Backend(args.weights, args.backend)
-    except ValueError as exc:  # no scan could be reconstructed
-        raise UserError(str(exc)) from None
+    """One scan after another in this process (the weights loaded once, if the method uses them)."""
+    backend = load_backend(args) if uses_weights(args.method) else None  # a failure: no scan could be done
     failures = []
     for scan, name, output in targets:
         try:
@@ -421,7 +431,8 @@ def _own_command() -> list[str] | None:
 
 def _reconstruct_in_processes(args, targets, command: list[str]) -> list[tuple[Path, str]]:
     """Each scan in its own process (a fresh Blender each), at most --jobs at once."""
-    options = ["--backend", args.backend, "--up", args.up, "--thickness", repr(args.thickness), *reader_flags(args)]
+    options = ["--method", args.method, "--backend", args.backend, "--up", args.up,
+               "--thickness", repr(args.thickness), *reader_flags(args)]
     if args.ceiling:
         options.append("--ceiling")
     if not args.refine:
@@ -439,7 +450,7 @@ def _reconstruct_in_processes(args, targets, command: list[str]) -> list[tuple[P
     with concurrent.futures.ThreadPoolExecutor(max_workers=args.jobs) as pool:
         for (scan, _, output), done in pool.map(one, targets):
             if done.returncode == 0:  # pass on its report, not Blender's exporter chatter
-                ours = (str(output.parent), str(scan.resolve()), "  note:", "timings:")
+                ours = (str(output.parent), str(scan.resolve()), "  note:", "  hybrid:", "timings:")
                 print("\n".join(line for line in done.stdout.splitlines() if line.startswith(ours)))
                 continue
             ours = [line for line in done.stderr.splitlines() if line.startswith(COMMAND_ID + ":")]

@@ -7,6 +7,7 @@ from bpy.types import Panel
 
 from . import build
 from .build import find_room
+from .reconstruct import refine_applies, uses_weights
 
 
 class _SceneScriptPanel:
@@ -34,14 +35,18 @@ class SCENESCRIPT_PT_pointcloud(_SceneScriptPanel, Panel):
         layout.operator("scenescript.import_pointcloud", icon="IMPORT")
         layout.prop(settings, "point_cloud")
         layout.prop(settings, "point_size")
-        # Reconstruct: the network reads the selected cloud (see reconstruct.py)
+        # Reconstruct: the network, the points alone or both read the selected cloud (see reconstruct.py)
         reconstruct = context.scene.scenescript_reconstruct
         row = layout.row(align=True)
+        row.active = uses_weights(reconstruct.method)  # greyed: Geometric needs no network
         row.prop(reconstruct, "backend", text="")
         row.prop(reconstruct, "weights", text="")
         row = layout.row(align=True)
         row.operator("scenescript.reconstruct", icon="MOD_BUILD")
-        row.prop(reconstruct, "refine", toggle=True)  # fit the prediction to the points
+        row.prop(reconstruct, "method", text="")
+        toggle = row.row(align=True)
+        toggle.active = refine_applies(reconstruct.method)  # greyed where it changes nothing
+        toggle.prop(reconstruct, "refine", toggle=True)  # fit the prediction to the points
 
 
 class SCENESCRIPT_PT_script(_SceneScriptPanel, Panel):

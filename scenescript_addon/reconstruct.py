@@ -1,6 +1,9 @@
 """Reconstruct: the selected point cloud → a scene script → a built room; and
 Refine Selected: walls and openings an artist dragged near the points, snapped to them.
 
+The Method chooses who writes the script: the network, the geometry of the points
+alone (no weights needed), or both with the better supported scene taken (hybrid).
+
 Inference is model_runtime.predict's. What lives here is how Blender waits for it
 without freezing: the cloud's vertices are copied in the main thread (bpy is not
 thread-safe), `predict_scan` runs on that copy in a worker thread, and a modal
@@ -38,7 +41,7 @@ MAX_REPORTED_WARNINGS = 5
 
 
 # ---------------------------------------------------------------------------------
-# Settings: the backend and the weights (stored with the scene, shown in the panel)
+# Settings: the method, the backend and the weights (stored with the scene, shown in the panel)
 
 
 def _backend_items(self, context):
@@ -58,7 +61,17 @@ _BACKEND_ITEMS = [
 ]
 
 
+# The identifiers are predict.METHODS, passed on as they are.
+METHOD_ITEMS = [
+    ("network", "Network", "The trained network's layout, fitted to the scan"),
+    ("geometric", "Geometric", "Walls, rooms and openings from the points alone, no network"),
+    ("hybrid", "Hybrid", "Both; the one the scan supports better"),
+]
+
+
 class SCENESCRIPT_PG_reconstruct(PropertyGroup):
+    method: EnumProperty(name="Method", items=METHOD_ITEMS, default="network",
+                         description="Who writes the scene script: the network, the points alone, or both")
     backend: EnumProperty(name="Backend", items=_backend_items,
                           description="Which implementation of the network runs the scan")
     weights: StringProperty(name="Weights", subtype="FILE_PATH", default="",
@@ -66,7 +79,19 @@ class SCENESCRIPT_PG_reconstruct(PropertyGroup):
                                         "else the weights shipped with the add-on")
     refine: BoolProperty(name="Refine", default=True,
                          description="Fit the network's walls, doors and windows to the scan's points "
-                                     "and score each one's confidence")
+                                     "and score each one's confidence (Network only: Geometric is made from "
+                                     "the points, Hybrid always fits both scenes to compare them)")
+
+
+def uses_weights(method: str) -> bool:
+    """Whether the method runs the network (the geometric one reads the points alone)."""
+    return method != "geometric"
+
+
+def refine_applies(method: str) -> bool:
+    """Whether the Refine toggle changes the result: predict_scan always fits both of
+    hybrid's scenes (its rule compares fitted scenes) and never the geometric one."""
+    return method == "network"
 
 
 def weights_path(context) -> Path:
@@ -143,9 +168,10 @@ class Job:
     ("progress", (fraction, text)) any number of times, then exactly one of
     ("done", (scene, info)), ("error", one-line reason) or ("cancelled", None)."""
 
-    def __init__(self, points: np.ndarray, *, name: str, weights: Path, backend: str, refine: bool = True):
+    def __init__(self, points: np.ndarray, *, name: str, weights: Path, backend: str, refine: bool = True,
+                 method: str = "network"):
         self.points, self.name, self.weights, self.backend = points, name, Path(weights), backend
-        self.refine = refine
+        self.refine, self.method = refine, method
         self.messages: queue.Queue = queue.Queue()
         self._stop = threading.Event()
         self._thread: threading.Thread | None = None
@@ -162,10 +188,12 @@ class Job:
     def run(self) -> None:
         """The whole job in the calling thread; never raises."""
         try:
-            self.progress(0.0, "loading the weights")
-            model = load_backend(self.weights, self.backend)
+            model = None  # the geometric method never loads weights: a missing file must not stop it
+            if uses_weights(self.method):
+                self.progress(0.0, "loading the weights")
+                model = load_backend(self.weights, self.backend)
             scene, info = predict.predict_scan(self.points, weights=model, progress=self.progress,
-                                               refine=self.refine)
+                                               refine=self.refine, method=self.method)
         except predict.Cancelled:
             self.messages.put(("cancelled", None))
         except (ValueError, OSError, MemoryError) as exc:  # weights or scan the network cannot use
@@ -235,6 +263,38 @@ def write_and_build(context, scene: language.Scene, *, text_name: str, room_name
     return collection, text
 
 
+def taken_scene(info: dict) -> str:
+    """Whose scene predict_scan returned: "network" or "geometric" (hybrid says which it took)."""
+    if info.get("hybrid"):
+        return info["hybrid"]["chosen"]
+    return "geometric" if info.get("method") == "geometric" else "network"
+
+
+def method_summary(info: dict) -> str:
+    """'Network', 'Geometric', or 'Hybrid took the geometric scene'."""
+    if info.get("method") == "hybrid":
+        return f"Hybrid took the {taken_scene(info)} scene"
+    return "Geometric" if info.get("method") == "geometric" else "Network"
+
+
+def fit_summary(info: dict) -> str:
+    """How the taken scene met the points: 'fitted to the scan: 4 walls, 1 openings', 'not refined'
+    or, for the geometric scene, 'from the points alone'."""
+    if taken_scene(info) == "geometric":
+        return "from the points alone"
+    refined = info.get("refined")
+    return (f"fitted to the scan: {refined['walls_refined']} walls, {refined['openings_refined']} openings"
+            if refined else "not refined")
+
+
+def no_walls_reason(info: dict) -> str:
+    """Why the scene is empty, in the words of whoever made it."""
+    if taken_scene(info) == "geometric":
+        return f"no walls found in {info['points']:,} points (is this a scan of rooms, with its walls?)"
+    return (f"the network found no walls in {info['points']:,} points "
+            "(are these the right weights for this scan?)")
+
+
 def format_timings(info: dict) -> str:
     """'read 0.01, preprocess 0.05, … | total 0.40 s' (the weights' loading not included)."""
     return predict._format_timings(info["timings"])
@@ -245,7 +305,7 @@ def format_timings(info: dict) -> str:
 
 
 class SCENESCRIPT_OT_reconstruct(Operator):
-    """Reconstruct a room from the selected point cloud: the network writes its scene script, which is then built"""
+    """Reconstruct a room from the selected point cloud with the chosen Method, and build its scene script"""
 
     bl_idname = "scenescript.reconstruct"
     bl_label = "Reconstruct Room"
@@ -258,16 +318,16 @@ class SCENESCRIPT_OT_reconstruct(Operator):
                                  "Point Cloud")
             return False
         path = weights_path(context)
-        if not path.is_file():
-            cls.poll_message_set(f"No weights at {path}: train them (python -m model_runtime train) "
-                                 "or choose a weights file in the Reconstruct panel")
+        if uses_weights(context.scene.scenescript_reconstruct.method) and not path.is_file():
+            cls.poll_message_set(f"No weights at {path}: train them (python -m model_runtime train), "
+                                 "choose a weights file in the Reconstruct panel, or use the Geometric method")
             return False
         return True
 
     def _new_job(self, context) -> Job:
-        cloud = find_cloud(context)
+        cloud, settings = find_cloud(context), context.scene.scenescript_reconstruct
         return Job(cloud_points(cloud), name=cloud.name, weights=weights_path(context), backend=backend_name(context),
-                   refine=context.scene.scenescript_reconstruct.refine)
+                   refine=settings.refine, method=settings.method)
 
     def execute(self, context):
         """The whole reconstruction, synchronously (scripts, background mode)."""
@@ -337,8 +397,7 @@ class SCENESCRIPT_OT_reconstruct(Operator):
             return {"CANCELLED"}
         scene, info = value
         if not scene.walls:
-            self.report({"ERROR"}, f"Cannot reconstruct '{job.name}': the network found no walls in "
-                                   f"{info['points']:,} points (are these the right weights for this scan?)")
+            self.report({"ERROR"}, f"Cannot reconstruct '{job.name}': {no_walls_reason(info)}")
             return {"CANCELLED"}
         try:
             collection, text = apply_scene(context, scene, name=job.name)
@@ -347,12 +406,9 @@ class SCENESCRIPT_OT_reconstruct(Operator):
             return {"CANCELLED"}
         for warning in info["warnings"][:MAX_REPORTED_WARNINGS]:
             self.report({"WARNING"}, f"{job.name}: {warning}")
-        refined = info.get("refined")
-        fitted = (f"; fitted to the scan: {refined['walls_refined']} walls, {refined['openings_refined']} openings"
-                  if refined else "; not refined")
-        self.report({"INFO"}, f"Reconstructed '{collection.name}' ({len(scene.walls)} walls, {len(scene.doors)} "
-                              f"doors, {len(scene.windows)} windows{fitted}; script '{text.name}') | "
-                              f"{format_timings(info)}")
+        self.report({"INFO"}, f"Reconstructed '{collection.name}' ({method_summary(info)}: {len(scene.walls)} "
+                              f"walls, {len(scene.doors)} doors, {len(scene.windows)} windows; {fit_summary(info)}; "
+                              f"script '{text.name}') | {format_timings(info)}")
         return {"FINISHED"}
 
 

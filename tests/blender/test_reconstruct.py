@@ -1,8 +1,10 @@
-"""Reconstruct in Blender: an imported cloud → the network → a script Text and a built room.
+"""Reconstruct in Blender: an imported cloud → the network (or the points alone, or
+both: the Method) → a script Text and a built room.
 
 Random tiny weights (tests/core/tiny_scenescript.py) test the pipeline, not accuracy:
 biased so that one set always writes walls, one always stops at once (no walls). The
-weights are made in a subprocess, so torch never loads into this Blender process.
+weights are made in a subprocess, so torch never loads into this Blender process. The
+Geometric and Hybrid methods read a synthetic apartment (model_runtime.synth).
 """
 
 from __future__ import annotations
@@ -15,9 +17,11 @@ import bpy
 import numpy as np
 import pytest
 
-from model_runtime import language
+from model_runtime import language, predict
 from model_runtime.pointcloud import write_ply
+from model_runtime.synth import generate_scene
 from test_build import scene_state
+from test_operators import _CheckingLayout
 
 ROOT = Path(__file__).resolve().parents[2]
 
@@ -187,3 +191,113 @@ def test_predict_stops_when_its_progress_callback_says_so(addon, cloud, files):
     assert [text for _, text in calls][-3:] == ["encoded the scan", "decoding: line 1", "decoding: line 2"]
     fractions = [f for f, _ in calls]
     assert fractions == sorted(fractions) and 0.0 <= fractions[0] and fractions[-1] < 1.0
+
+
+# ---------------------------------------------------------------------------------
+# The Method: Network, Geometric (no weights), Hybrid
+
+SYNTH_SEED = 1  # a small apartment: about 50,000 points
+
+
+@pytest.fixture(scope="module")
+def synth_file(tmp_path_factory) -> Path:
+    synth = generate_scene(SYNTH_SEED)
+    return write_ply(tmp_path_factory.mktemp("methods") / "flat.ply", synth.xyz[synth.good])
+
+
+@pytest.fixture
+def synth_cloud(empty_scene, synth_file):
+    """The synthetic apartment imported as a point-cloud object, selected and active."""
+    with bpy.context.temp_override(scene=empty_scene, view_layer=bpy.context.view_layer):
+        assert bpy.ops.scenescript.import_pointcloud(filepath=str(synth_file)) == {"FINISHED"}
+    obj = bpy.context.view_layer.objects.active
+    assert obj is not None and obj.name == "flat"
+    return obj
+
+
+def test_the_methods_are_the_cores_and_network_is_the_default(addon, empty_scene):
+    settings = bpy.context.scene.scenescript_reconstruct
+    assert settings.method == "network"
+    items = settings.bl_rna.properties["method"].enum_items
+    assert tuple(item.identifier for item in items) == predict.METHODS
+    assert all(item.description for item in items)
+
+
+@pytest.mark.parametrize("mode", ["EXEC_DEFAULT", "INVOKE_DEFAULT"])
+def test_geometric_builds_the_room_without_any_weights(addon, synth_cloud, files, mode, monkeypatch, capfd):
+    def no_weights(*args):
+        raise AssertionError("the geometric method loaded weights")
+
+    monkeypatch.setattr(addon.reconstruct, "load_backend", no_weights)
+    bpy.context.scene.scenescript_reconstruct.method = "geometric"
+    assert reconstruct(files / "missing.npz", mode) == {"FINISHED"}
+    script = language.parse(bpy.data.texts["flat.txt"].as_string())
+    expected, _ = predict.predict_scan(addon.reconstruct.cloud_points(synth_cloud), weights=None, method="geometric")
+    assert script.walls and language.format(script) == language.format(expected)  # the method was passed on
+    assert sorted(o.scenescript.entity_id for o in room_walls("flat")) == sorted(w.id for w in script.walls)
+    out = capfd.readouterr().out
+    assert "Reconstructed 'flat' (Geometric: " in out and "from the points alone" in out, out
+
+
+def test_hybrid_builds_the_scene_it_chose_and_says_which(addon, synth_cloud, files, capfd):
+    bpy.context.scene.scenescript_reconstruct.method = "hybrid"
+    assert reconstruct(files / "walls.npz") == {"FINISHED"}
+    expected, info = predict.predict_scan(addon.reconstruct.cloud_points(synth_cloud), weights=files / "walls.npz",
+                                          method="hybrid")
+    chosen = info["hybrid"]["chosen"]
+    assert language.format(language.parse(bpy.data.texts["flat.txt"].as_string())) == language.format(expected)
+    assert f"Reconstructed 'flat' (Hybrid took the {chosen} scene: {len(expected.walls)} walls" \
+        in capfd.readouterr().out
+
+
+@pytest.mark.parametrize("method, blocked", [("network", True), ("hybrid", True), ("geometric", False)])
+def test_a_missing_weights_file_blocks_only_the_methods_that_use_it(addon, cloud, files, method, blocked):
+    settings = bpy.context.scene.scenescript_reconstruct
+    settings.method, settings.weights = method, str(files / "missing.npz")
+    if blocked:
+        with pytest.raises(RuntimeError, match="No weights at .*missing.npz.*Geometric method"):
+            bpy.ops.scenescript.reconstruct()
+    else:
+        assert bpy.ops.scenescript.reconstruct.poll()
+
+
+def test_a_geometric_job_cancelled_before_it_starts_is_cancelled(addon):
+    job = addon.reconstruct.Job(np.zeros((10, 3), np.float32), name="x", weights=Path("missing.npz"),
+                                backend="numpy", method="geometric")
+    job.cancel()
+    job.run()
+    assert addon.reconstruct.outcome(job.take()) == ("cancelled", None)
+
+
+class _RowsLayout(_CheckingLayout):
+    """A layout whose rows are layouts of their own: records whether each prop is drawn active (not greyed)."""
+
+    active = True
+
+    def row(self, **kwargs):
+        child = _RowsLayout(self.drawn)
+        child.active = self.active
+        return child
+
+    def prop(self, data, name, **kwargs):
+        super().prop(data, name, **kwargs)
+        self.drawn[-1] = ("prop", name, self.active)
+
+
+@pytest.mark.parametrize("method, weights_active, refine_active", [
+    ("network", True, True), ("hybrid", True, False), ("geometric", False, False)])
+def test_the_panel_draws_the_method_and_greys_what_it_does_not_use(addon, cloud, method, weights_active,
+                                                                    refine_active):
+    bpy.context.scene.scenescript_reconstruct.method = method
+    drawn = []
+    bpy.types.SCENESCRIPT_PT_pointcloud.draw(type("PanelSelf", (), {"layout": _RowsLayout(drawn)})(), bpy.context)
+    assert ("prop", "method", True) in drawn and ("operator", "scenescript.reconstruct") in drawn
+    assert ("prop", "weights", weights_active) in drawn and ("prop", "backend", weights_active) in drawn
+    assert ("prop", "refine", refine_active) in drawn
+
+
+def test_the_command_line_takes_a_method(addon):
+    parser = addon.cli.build_parser()
+    assert parser.parse_args(["reconstruct", "scan.ply", "-o", "room.glb"]).method == "network"
+    for method in predict.METHODS:
+        assert parser.parse_args(["reconstruct", "scan.ply", "-o", "room.glb", "--method", method]).method == method

@@ -4,6 +4,7 @@ decoder and the script: real files, random weights (the pipeline, not accuracy).
 from __future__ import annotations
 
 import math
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -114,7 +115,7 @@ def test_find_scans_names_scene_folders_and_skips_scripts(tmp_path):
 def test_predict_scan_on_an_array_with_random_weights(weights):
     timings = {}
     scene, info = predict_scan(box_room(seed=3), weights=weights / "busy.npz", timings=timings)
-    assert set(timings) == {"read", "preprocess", "encoder", "decoder", "postprocess", "refine"}
+    assert set(timings) == {"read", "preprocess", "encoder", "decoder", "postprocess", "refine", "geometric"}
     assert info["lines"] == 24 and info["hit_length_limit"]
     assert info["refined"] is not None and "unrefined" in info
     assert sum(info["removed"].values()) + len(scene) >= 1
@@ -219,3 +220,14 @@ def test_clean_scene_merges_walls_on_one_footprint_whatever_their_heights():
     cleaned, report = clean_scene(Scene(walls=walls))
     assert len(cleaned.walls) == 2 and report.duplicates == 2
     assert cleaned.walls[0].height == 2.99  # the network's first writing wins
+
+
+def test_predict_scan_geometric_needs_no_weights_and_hybrid_reports_its_choice(weights):
+    points = box_room(seed=4)
+    scene, info = predict_scan(points, weights=Path("/nonexistent.npz"), method="geometric")
+    assert info["method"] == "geometric" and info["backend"] is None and language.validate(scene) == []
+    scene, info = predict_scan(points, weights=weights / "busy.npz", method="hybrid")
+    assert info["hybrid"]["chosen"] in ("network", "geometric")
+    assert set(info["hybrid"]["scenes"]) == {"network", "geometric"}
+    with pytest.raises(ValueError, match="method must be one of"):
+        predict_scan(points, weights=weights / "busy.npz", method="magic")

@@ -14,7 +14,7 @@ from pathlib import Path
 
 import pytest
 
-from model_runtime import language
+from model_runtime import language, predict
 
 ROOT = Path(__file__).resolve().parents[2]
 
@@ -125,6 +125,7 @@ def test_a_folder_with_a_broken_scan_goes_on_and_ends_with_a_summary(files, tmp_
     (["{scan}", "{scan}", "-o", "{tmp}/x", "--preview", "{tmp}/x.png", "--weights", "{weights}"], 1,
      "single scan"),
     (["{scan}", "-o", "{tmp}/x.glb", "--jobs", "0"], 2, "--jobs"),
+    (["{scan}", "-o", "{tmp}/x.glb", "--method", "magic"], 2, "--method: invalid choice: 'magic'"),
 ])
 def test_failures_exit_non_zero_with_one_line(files, tmp_path, args, code, reason):
     values = dict(scan=files / "scans" / "room.ply", tmp=tmp_path, weights=files / "walls.npz")
@@ -133,3 +134,37 @@ def test_failures_exit_non_zero_with_one_line(files, tmp_path, args, code, reaso
     assert our_lines(result.stderr) == [result.stderr.strip()], result.stderr
     assert reason in result.stderr
     assert not list(tmp_path.glob("x*"))
+
+
+def test_geometric_writes_the_room_from_the_points_alone_without_weights(files, tmp_path):
+    scan, out = files / "scans" / "room.ply", tmp_path / "room.glb"
+    result = run_cli(scan, "-o", out, "--method", "geometric", "--weights", tmp_path / "missing.npz")
+    assert result.returncode == 0, result.stderr
+    assert out.read_bytes()[:4] == b"glTF" and out.stat().st_size > 1000
+    expected, _ = predict.predict_scan(scan, weights=None, method="geometric")
+    assert expected.walls and (tmp_path / "room.txt").read_text() == language.format(expected)
+    assert "geometric: " in result.stdout and "(from the points alone)" in result.stdout, result.stdout
+    timings = next(line for line in result.stdout.splitlines() if line.startswith("timings:"))
+    assert "weights" not in timings  # none were loaded
+
+
+def test_hybrid_says_which_scene_it_took(files, tmp_path):
+    scan, weights = files / "scans" / "room.ply", files / "walls.npz"
+    result = run_cli(scan, "-o", tmp_path / "room.glb", "--method", "hybrid", "--weights", weights)
+    assert result.returncode == 0, result.stderr
+    expected, info = predict.predict_scan(scan, weights=weights, method="hybrid")
+    assert (tmp_path / "room.txt").read_text() == language.format(expected)
+    assert f"hybrid took the {info['hybrid']['chosen']} scene: " in result.stdout, result.stdout
+    assert "  hybrid: support network " in result.stdout
+
+
+def test_the_method_is_passed_on_to_each_process(files, tmp_path):
+    scans = tmp_path / "scans"
+    scans.mkdir()
+    for name in ("a.ply", "b.ply"):
+        (scans / name).write_bytes((files / "scans" / "room.ply").read_bytes())
+    out = tmp_path / "rooms"
+    result = run_cli(scans, "-o", out, "--jobs", "2", "--method", "geometric", "--weights", tmp_path / "missing.npz")
+    assert result.returncode == 0, result.stderr
+    assert result.stdout.count("geometric: ") == 2, result.stdout
+    assert sorted(p.name for p in out.glob("*.glb")) == ["a.glb", "b.glb"]

@@ -1,0 +1,75 @@
+"""The model-free reconstruction (`predict --method geometric`): walls, rooms and
+openings from the points alone.
+
+    points (z up, floor at 0, main walls along x and y: the canonical frame)
+      ──rooms──▶ wall faces, the cells they cut the plan into, free space, rooms, each
+                room's loop of walls (partitions come out as two parallel walls)
+      ──refine──▶ the same fitting the network's layout gets (model_runtime.refine):
+                exact wall lines, corners, base and top, confidences
+      ──openings──▶ holes in each wall's faces: doors (from the floor) and windows,
+                a door through a partition as one door of both walls, fitted by refine's
+                hole finding
+
+It is exact where the points are, and knows nothing the points do not show: walls
+along x and y only (a wall at another angle is missed), a wall seen from neither side
+is missing, and a hole in the points (glass, a missing patch) can read as a window.
+numpy only: it runs in Blender.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from ..language import Scene
+from ..refine import RefineOptions, refine_scene
+from .openings import find_openings
+from .rooms import ceiling_map, face_lines, room_cells, room_loops, wall_edges, walls_of_rooms
+
+
+@dataclass
+class GeometricReport:
+    lines: int = 0
+    rooms: int = 0
+    notes: list[str] = field(default_factory=list)
+
+    def as_dict(self) -> dict:
+        return {"lines": self.lines, "rooms": self.rooms}
+
+
+def reconstruct(xyz: np.ndarray) -> tuple[Scene, GeometricReport]:
+    """A scene (in the points' frame) from the points alone."""
+    report = GeometricReport()
+    xyz = np.asarray(xyz, np.float64).reshape(-1, 3)
+    xyz = xyz[np.isfinite(xyz).all(1)]
+    if len(xyz) < 100:
+        report.notes.append("too few points for a geometric reconstruction")
+        return Scene(), report
+    ceiling = ceiling_map(xyz)
+    xs, ys = face_lines(xyz, ceiling)
+    report.lines = len(xs) + len(ys)
+    grid = wall_edges(xyz, xs, ys, ceiling)
+    labels = room_cells(grid)
+    loops = room_loops(grid, labels)
+    report.rooms = len(loops)
+    if not loops:
+        report.notes.append("no closed room found in the points")
+        return Scene(), report
+    heights = _room_heights(xyz, ceiling, grid.xs, grid.ys, labels)
+    scene = Scene(walls=walls_of_rooms(loops, heights))
+    scene, _ = refine_scene(scene, xyz, RefineOptions(band=0.08))
+    scene = find_openings(scene, xyz)
+    return scene, report
+
+
+def _room_heights(xyz, ceiling, xs, ys, labels) -> list[float]:
+    """Each room's ceiling: the median ceiling height over its points."""
+    i = np.clip(np.searchsorted(xs, xyz[:, 0]) - 1, 0, len(xs) - 2)
+    j = np.clip(np.searchsorted(ys, xyz[:, 1]) - 1, 0, len(ys) - 2)
+    room = labels[i, j]
+    heights = []
+    for r in range(int(labels.max()) + 1):
+        values = ceiling[room == r]
+        heights.append(float(np.median(values)) if len(values) else 2.5)
+    return heights

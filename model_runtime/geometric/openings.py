@@ -1,0 +1,182 @@
+"""Doors and windows from the points alone: the holes in each wall's face.
+
+Each wall's face points (within FACE_BAND of its fitted line) are binned into an
+image along the wall × up. A door is a run of columns empty from the floor to at
+least DOOR_MIN_TOP; a window a run of columns empty over a stretch with wall below
+and above it. A hole that something in front of the wall explains (furniture hides
+the wall behind it) is no opening. Each candidate is then fitted exactly as the
+refinement fits a predicted opening (`refine.openings.fit_opening`), and kept only if
+that finds its edges. A door seen from both sides of a partition is one door of both
+walls. numpy only.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from .. import geometry
+from ..language import DOOR_ID_BASE, WINDOW_ID_BASE, Door, Scene, Wall, Window
+from ..refine.grid import PointGrid
+from ..refine.openings import fit_opening
+
+FACE_BAND = 0.03  # m
+DOOR_MIN_TOP = 1.8  # m above the floor: a door's hole reaches at least this high
+DOOR_WIDTH = (0.6, 2.0)  # m
+WINDOW_WIDTH = (0.35, 3.0)  # m
+WINDOW_MIN_HEIGHT = 0.35  # m
+FRAMED = 0.4  # share of the ring of cells around a window's hole that must have points
+SHADOW = 0.5  # a hole whose cells are this often covered by points in front of the wall is hidden, not open
+FRONT = (0.05, 1.2)  # m in front of the face (into the room) that can hide it
+
+
+def find_openings(scene: Scene, xyz: np.ndarray) -> Scene:
+    """The scene's walls with the doors and windows their faces show."""
+    grid = PointGrid(xyz)
+    doors: list[Door] = []
+    windows: list[Window] = []
+    for wall in scene.walls:
+        for kind, (s0, s1, z0, z1) in _holes(grid, wall):
+            a, u = np.array(wall.a[:2]), geometry.wall_vector(wall)[0]
+            xy = a + u * (s0 + s1) / 2
+            cls, group, base = (Door, doors, DOOR_ID_BASE) if kind == "door" else (Window, windows, WINDOW_ID_BASE)
+            candidate = cls(id=base + len(group), wall0_id=wall.id, wall1_id=-1,
+                            position=(float(xy[0]), float(xy[1]), (z0 + z1) / 2), width=s1 - s0, height=z1 - z0)
+            group.append(candidate)
+    walls = scene.wall_by_id()
+    openings = []
+    for o in _one_per_hole(doors, walls) + windows:
+        attached = geometry.attach_opening(o, scene.walls)
+        if attached is None:
+            continue
+        behind = walls.get(attached.wall1_id) if isinstance(attached, Door) else None
+        wall = walls[attached.wall0_id]
+        density = _density(grid, wall)
+        fit = fit_opening(grid, attached, wall, behind, density)
+        if fit.edges_found >= 3:
+            openings.append(fit.opening)
+    found = Scene(walls=list(scene.walls), doors=[o for o in openings if isinstance(o, Door)],
+                  windows=[o for o in openings if isinstance(o, Window)], bboxes=list(scene.bboxes))
+    return _without_overlaps(found)
+
+
+def _face(grid: PointGrid, wall: Wall):
+    """(s, z, d) of the points near the wall's line (d: towards the room, the wall's left)."""
+    a, b = np.array(wall.a[:2]), np.array(wall.b[:2])
+    u, length = geometry.wall_vector(wall)
+    xyz = grid.xyz[grid.near_segment(a, b, FRONT[1] + 0.05)]
+    rel = xyz[:, :2] - a
+    s, d = rel @ u, rel @ np.array([-u[1], u[0]])
+    keep = (s > 0) & (s < length)
+    return s[keep], xyz[keep, 2], d[keep], length
+
+
+def _holes(grid: PointGrid, wall: Wall) -> list[tuple[str, tuple[float, float, float, float]]]:
+    s, z, d, length = _face(grid, wall)
+    base = geometry.wall_base(wall)
+    on = np.abs(d) < FACE_BAND
+    if np.count_nonzero(on) < 30 or length < 0.5:
+        return []
+    density = np.count_nonzero(on) / (length * wall.height)
+    cell = float(np.clip(math.sqrt(4.0 / max(density, 1e-6)), 0.04, 0.15))
+    nu, nz = max(1, int(length / cell)), max(1, int(wall.height / cell))
+    occupied = _image(s[on], z[on] - base, nu, nz, cell)
+    front = (d > FRONT[0]) & (d < FRONT[1])
+    hidden = _image(s[front], z[front] - base, nu, nz, cell)
+    holes = []
+    door_rows = max(1, int(DOOR_MIN_TOP / cell))
+    door_cols = ~occupied[:, 1:door_rows].any(1)  # empty from just above the floor to DOOR_MIN_TOP
+    for k0, k1 in _runs(door_cols):
+        width = (k1 - k0) * cell
+        if DOOR_WIDTH[0] <= width <= DOOR_WIDTH[1]:
+            tops = [np.argmax(occupied[k, door_rows:]) + door_rows if occupied[k, door_rows:].any() else nz
+                    for k in range(k0, k1)]
+            top = float(np.median(tops)) * cell
+            if top < wall.height - 0.02 and hidden[k0:k1, :int(top / cell)].mean() < SHADOW:
+                holes.append(("door", (k0 * cell, k1 * cell, base, base + top)))
+    window_cols = np.zeros(nu, bool)
+    spans = [None] * nu
+    for k in range(nu):
+        if door_cols[k]:
+            continue
+        span = _longest_gap(occupied[k])
+        if span and (span[1] - span[0]) * cell >= WINDOW_MIN_HEIGHT and span[0] * cell >= 0.2:
+            window_cols[k], spans[k] = True, span
+    for k0, k1 in _runs(window_cols):
+        width = (k1 - k0) * cell
+        if not WINDOW_WIDTH[0] <= width <= WINDOW_WIDTH[1]:
+            continue
+        z0 = float(np.median([spans[k][0] for k in range(k0, k1)])) * cell
+        z1 = float(np.median([spans[k][1] for k in range(k0, k1)])) * cell
+        i0, i1 = int(z0 / cell), max(int(z1 / cell), int(z0 / cell) + 1)
+        if hidden[k0:k1, i0:i1].mean() < SHADOW and _framed(occupied, k0, k1, i0, i1):
+            holes.append(("window", (k0 * cell, k1 * cell, base + z0, base + z1)))
+    return holes
+
+
+def _framed(occupied: np.ndarray, k0: int, k1: int, i0: int, i1: int) -> bool:
+    """Whether the wall around a hole (one cell wide ring) mostly has points: a window is a
+    hole in a seen wall, not a stretch of wall the scan never saw."""
+    nu, nz = occupied.shape
+    ring = np.zeros_like(occupied)
+    ring[max(k0 - 1, 0):min(k1 + 1, nu), max(i0 - 1, 0):min(i1 + 1, nz)] = True
+    ring[k0:k1, i0:i1] = False
+    return bool(ring.any()) and occupied[ring].mean() >= FRAMED
+
+
+def _image(s, z, nu, nz, cell) -> np.ndarray:
+    image = np.zeros((nu, nz), bool)
+    iu, iz = (s / cell).astype(int), (z / cell).astype(int)
+    keep = (iu >= 0) & (iu < nu) & (iz >= 0) & (iz < nz)
+    image[iu[keep], iz[keep]] = True
+    return image
+
+
+def _runs(mask: np.ndarray) -> list[tuple[int, int]]:
+    """[start, stop) of each run of True."""
+    edges = np.diff(np.r_[0, mask.astype(int), 0])
+    return list(zip(np.flatnonzero(edges == 1), np.flatnonzero(edges == -1)))
+
+
+def _longest_gap(column: np.ndarray) -> tuple[int, int] | None:
+    """The longest run of empty cells with points both below and above it."""
+    best = None
+    for k0, k1 in _runs(~column):
+        if k0 > 0 and k1 < len(column) and (best is None or k1 - k0 > best[1] - best[0]):
+            best = (k0, k1)
+    return best
+
+
+def _one_per_hole(doors: list[Door], walls: dict[int, Wall]) -> list[Door]:
+    """A door through a partition is seen on both faces: keep one of each pair."""
+    kept: list[Door] = []
+    for door in doors:
+        twin = next((k for k in kept if math.dist(k.position[:2], door.position[:2]) < 0.4
+                     and geometry.are_parallel(walls[k.wall0_id], walls[door.wall0_id])), None)
+        if twin is None:
+            kept.append(door)
+    return kept
+
+
+def _density(grid: PointGrid, wall: Wall) -> float:
+    s, z, d, length = _face(grid, wall)
+    return np.count_nonzero(np.abs(d) < FACE_BAND) / max(length * wall.height, 1e-6)
+
+
+def _without_overlaps(scene: Scene) -> Scene:
+    """Openings the validator refuses (overlapping an earlier one on a wall) are left out."""
+    from dataclasses import replace
+
+    from ..language import validate
+
+    entities = [replace(e, line=i + 1) for i, e in enumerate(scene.entities)]
+    for _ in range(len(entities)):
+        bad = {error.line for error in validate(Scene.from_entities(entities))}
+        if not bad:
+            break
+        entities = [e for e in entities if e.line not in bad or isinstance(e, Wall)]
+    result = Scene.from_entities(replace(e, line=0) for e in entities)
+    result.doors = [replace(o, id=DOOR_ID_BASE + i) for i, o in enumerate(result.doors)]
+    result.windows = [replace(o, id=WINDOW_ID_BASE + i) for i, o in enumerate(result.windows)]
+    return result

@@ -1,0 +1,246 @@
+"""Rooms from the points alone: wall faces, the grid of cells they cut the floor plan
+into, the cells that are free space, the rooms those make, and each room's loop of walls.
+
+Works in a frame where z is up, the floor at 0 and the main walls along x and y (the
+data layer's canonical frame). numpy only.
+
+    points near the ceiling ──face_lines──▶ x = c and y = c lines where walls' faces are
+    lines ──▶ a grid of cells; each cell edge a wall or not (points along it)
+    cells ──▶ outside (reached from beyond the scan without crossing a wall), solid
+              (the inside of a partition: thin, walled on both long sides), or free
+    free cells joined through open edges ──▶ rooms ──▶ each room's boundary: its walls
+"""
+
+from __future__ import annotations
+
+import math
+from collections import deque
+from dataclasses import dataclass
+
+import numpy as np
+
+from ..language import Wall
+from ..refine.fitting import histogram_peaks
+
+CEILING_CELL = 0.5  # m: the ceiling-height map's cells
+TOP_BAND = (0.7, 0.03)  # m below the local ceiling: the band whose points propose wall faces
+EDGE_FLOOR = 0.1  # m: points above this count for a wall's coverage
+LINE_BIN = 0.01  # m
+LINE_MERGE = 0.05  # m: face lines closer than this are one
+MIN_LINE_POINTS = 15
+EDGE_BIN = 0.05  # m: resolution of a line's coverage
+EDGE_BAND = 0.03  # m: points this close to a line lie on it
+TOP_Z = (0.4, 0.06)  # m below the local ceiling: where a wall's points reach and furniture's rarely do
+TOP_SUPPORT = 0.15  # share of a cell edge with points just under the ceiling for it to be a wall
+WALL_COVERAGE = 0.5  # share of a cell edge with points along it for the edge to be a wall
+PARTITION_MAX = 0.32  # m: a cell this thin between two walls is the inside of a partition
+GAP_FILL = 1.0  # m: an open stretch of a line this short between two walls is filled
+MIN_ROOM_AREA = 1.5  # m²
+
+
+@dataclass
+class Grid:
+    xs: np.ndarray  # sorted x of the lines x = c
+    ys: np.ndarray  # sorted y of the lines y = c
+    wall_x: np.ndarray  # (len(xs), len(ys) - 1): edge on line x = xs[i] between ys[j] and ys[j + 1] is a wall
+    wall_y: np.ndarray  # (len(ys), len(xs) - 1): edge on line y = ys[j] between xs[i] and xs[i + 1] is a wall
+
+
+def ceiling_map(xyz: np.ndarray, cell: float = CEILING_CELL):
+    """Per point, the ceiling height above it: a high quantile of the heights in its map cell."""
+    ij = np.floor(xyz[:, :2] / cell).astype(np.int64)
+    _, inverse = np.unique(ij, axis=0, return_inverse=True)
+    inverse = inverse.ravel()
+    order = np.lexsort((xyz[:, 2], inverse))
+    counts = np.bincount(inverse)
+    starts = np.r_[0, np.cumsum(counts)[:-1]]
+    top = xyz[order[starts + np.floor(0.98 * (counts - 1)).astype(np.int64)], 2]  # 98th percentile per cell
+    return top[inverse]
+
+
+def face_lines(xyz: np.ndarray, ceiling: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """x and y coordinates of wall faces: peaks of the histograms of the points just below
+    the ceiling (furniture rarely reaches there; walls always do)."""
+    band = (xyz[:, 2] > ceiling - TOP_BAND[0]) & (xyz[:, 2] < ceiling - TOP_BAND[1]) & (xyz[:, 2] > 1.0)
+    top = xyz[band]
+    lines = []
+    for axis in (0, 1):
+        v = top[:, axis]
+        if len(v) == 0:
+            lines.append(np.zeros(0))
+            continue
+        peaks = histogram_peaks(v, float(v.min()) - 0.05, float(v.max()) + 0.05, LINE_BIN, MIN_LINE_POINTS)
+        strongest = peaks[0][1] if peaks else 0.0
+        kept: list[float] = []
+        for position, weight in peaks:  # strongest first: a weaker peak next to a kept one is its shoulder
+            if weight >= 0.03 * strongest and all(abs(position - k) >= LINE_MERGE for k in kept):
+                kept.append(position)
+        lines.append(np.array(sorted(kept)))
+    return lines[0], lines[1]
+
+
+def _coverage(along: np.ndarray, lo: float, n: int) -> np.ndarray:
+    """Which EDGE_BIN bins (n of them from lo) have points."""
+    idx = np.floor((along - lo) / EDGE_BIN).astype(np.int64)
+    hit = np.zeros(n, bool)
+    hit[idx[(idx >= 0) & (idx < n)]] = True
+    return hit
+
+
+def wall_edges(xyz: np.ndarray, xs: np.ndarray, ys: np.ndarray, ceiling: np.ndarray) -> Grid:
+    """Which edges of the grid the points show as walls: covered along at least WALL_COVERAGE
+    of their length by points of any height, and reaching up to the ceiling somewhere
+    along it (TOP_SUPPORT of it near the ceiling): furniture stands against walls, and
+    its faces are covered too, but it stops short of the ceiling."""
+    z = xyz[:, 2]
+    body = xyz[(z > EDGE_FLOOR) & (z < ceiling - 0.05)]
+    top = xyz[(z > ceiling - TOP_Z[0]) & (z < ceiling - TOP_Z[1])]
+    wall_x = np.zeros((len(xs), max(len(ys) - 1, 0)), bool)
+    wall_y = np.zeros((len(ys), max(len(xs) - 1, 0)), bool)
+    for lines, other, walls, axis in ((xs, ys, wall_x, 0), (ys, xs, wall_y, 1)):
+        if len(other) < 2:
+            continue
+        lo = float(other[0])
+        n = int(math.ceil((other[-1] - lo) / EDGE_BIN)) + 1
+        bins = np.floor((other - lo) / EDGE_BIN + 0.5).astype(np.int64)
+        for i, c in enumerate(lines):
+            covered = _coverage(body[np.abs(body[:, axis] - c) < EDGE_BAND, 1 - axis], lo, n)
+            reaches = _coverage(top[np.abs(top[:, axis] - c) < EDGE_BAND, 1 - axis], lo, n)
+            for j in range(len(other) - 1):
+                a, b = bins[j], max(bins[j + 1], bins[j] + 1)
+                walls[i, j] = covered[a:b].mean() >= WALL_COVERAGE and reaches[a:b].mean() >= TOP_SUPPORT
+            _fill_gaps(walls[i], np.diff(other))
+    return Grid(xs, ys, wall_x, wall_y)
+
+
+def _fill_gaps(edges: np.ndarray, lengths: np.ndarray) -> None:
+    """Short open stretches between two wall edges of one line become wall: a patch of
+    the wall the scan missed (glass, a dark picture, a shadow), not a way through."""
+    walled = np.flatnonzero(edges)
+    for k0, k1 in zip(walled[:-1], walled[1:]):
+        if k1 - k0 > 1 and lengths[k0 + 1:k1].sum() <= GAP_FILL:
+            edges[k0 + 1:k1] = True
+
+
+def _enclosed(grid: Grid) -> np.ndarray:
+    """Cells with a wall ahead in at least three of the four axis directions. Asking for
+    three, not all four, keeps a room whose wall the scan left a gap in: a flood from
+    outside would pour through the gap and take the whole room."""
+    wx, wy = grid.wall_x.astype(int), grid.wall_y.astype(int)  # (nx + 1, ny), (ny + 1, nx)
+    left = np.cumsum(wx, 0)[:-1] > 0  # a wall on some line x_k, k <= i
+    right = np.cumsum(wx[::-1], 0)[::-1][1:] > 0  # on some line k >= i + 1
+    below = (np.cumsum(wy, 0)[:-1] > 0).T
+    above = (np.cumsum(wy[::-1], 0)[::-1][1:] > 0).T
+    return (left.astype(int) + right + below + above) >= 3
+
+
+def room_cells(grid: Grid) -> np.ndarray:
+    """(len(xs) - 1, len(ys) - 1) labels: -1 outside or solid, else the room's index."""
+    nx, ny = len(grid.xs) - 1, len(grid.ys) - 1
+    if nx < 1 or ny < 1:
+        return np.full((max(nx, 0), max(ny, 0)), -1)
+    w, h = np.diff(grid.xs), np.diff(grid.ys)
+    solid = np.zeros((nx, ny), bool)
+    for i in range(nx):
+        for j in range(ny):
+            if w[i] < PARTITION_MAX and grid.wall_x[i, j] and grid.wall_x[i + 1, j]:
+                solid[i, j] = True
+            if h[j] < PARTITION_MAX and grid.wall_y[j, i] and grid.wall_y[j + 1, i]:
+                solid[i, j] = True
+
+    def neighbours(i, j):
+        """Cells reached from (i, j) through an edge that is not a wall."""
+        if i > 0 and not grid.wall_x[i, j]:
+            yield i - 1, j
+        if i < nx - 1 and not grid.wall_x[i + 1, j]:
+            yield i + 1, j
+        if j > 0 and not grid.wall_y[j, i]:
+            yield i, j - 1
+        if j < ny - 1 and not grid.wall_y[j + 1, i]:
+            yield i, j + 1
+
+    outside = ~_enclosed(grid)
+    labels = np.full((nx, ny), -1)
+    room = 0
+    for i in range(nx):
+        for j in range(ny):
+            if labels[i, j] >= 0 or outside[i, j] or solid[i, j]:
+                continue
+            members, queue = [], deque([(i, j)])
+            labels[i, j] = room
+            while queue:
+                cell = queue.popleft()
+                members.append(cell)
+                for n in neighbours(*cell):
+                    if labels[n] < 0 and not outside[n] and not solid[n]:
+                        labels[n] = room
+                        queue.append(n)
+            if sum(w[a] * h[b] for a, b in members) < MIN_ROOM_AREA:
+                for cell in members:
+                    labels[cell] = -2  # too small to be a room (a cupboard's gap, a wall's shadow)
+                continue
+            room += 1
+    labels[labels < -1] = -1
+    return labels
+
+
+def room_loops(grid: Grid, labels: np.ndarray) -> list[list[tuple[float, float]]]:
+    """Each room's outer boundary, counter-clockwise, corners only (collinear edges merged)."""
+    loops = []
+    nx, ny = labels.shape
+    for room in range(int(labels.max()) + 1 if labels.size else 0):
+        inside = labels == room
+        edges = {}  # start grid point → end grid point, interior on the left
+        for i in range(nx):
+            for j in range(ny):
+                if not inside[i, j]:
+                    continue
+                if j == 0 or not inside[i, j - 1]:
+                    edges[(i, j)] = (i + 1, j)  # bottom, walking +x
+                if i == nx - 1 or not inside[i + 1, j]:
+                    edges[(i + 1, j)] = (i + 1, j + 1)  # right, walking +y
+                if j == ny - 1 or not inside[i, j + 1]:
+                    edges[(i + 1, j + 1)] = (i, j + 1)  # top, walking -x
+                if i == 0 or not inside[i - 1, j]:
+                    edges[(i, j + 1)] = (i, j)  # left, walking -y
+        best = []
+        while edges:  # each loop of the boundary; the room is the one of largest area
+            start, loop = next(iter(edges)), []
+            point = start
+            while point in edges:
+                loop.append(point)
+                point = edges.pop(point)
+            coords = [(float(grid.xs[i]), float(grid.ys[j])) for i, j in loop]
+            if _area(coords) > _area(best):
+                best = coords
+        if len(best) >= 3:
+            loops.append(_corners_only(best))
+    return loops
+
+
+def _area(poly) -> float:
+    if len(poly) < 3:
+        return 0.0
+    p = np.array(poly)
+    return 0.5 * float(np.sum(p[:, 0] * np.roll(p[:, 1], -1) - np.roll(p[:, 0], -1) * p[:, 1]))
+
+
+def _corners_only(poly):
+    """Drop the points where the boundary goes straight on."""
+    out = []
+    n = len(poly)
+    for k in range(n):
+        a, b, c = np.array(poly[k - 1]), np.array(poly[k]), np.array(poly[(k + 1) % n])
+        if abs((b[0] - a[0]) * (c[1] - b[1]) - (b[1] - a[1]) * (c[0] - b[0])) > 1e-12:
+            out.append(poly[k])
+    return out
+
+
+def walls_of_rooms(loops, heights: list[float]) -> list[Wall]:
+    """One wall per boundary side, room after room, written along the loop (interior on the left)."""
+    walls: list[Wall] = []
+    for loop, height in zip(loops, heights):
+        for k in range(len(loop)):
+            a, b = loop[k], loop[(k + 1) % len(loop)]
+            walls.append(Wall(id=len(walls), a=(a[0], a[1], 0.0), b=(b[0], b[1], 0.0), height=float(height)))
+    return walls

@@ -1,0 +1,124 @@
+"""The model-free method: rooms, walls and openings from the points alone; and the hybrid rule."""
+
+import math
+
+import numpy as np
+import pytest
+
+from model_runtime import geometry, language
+from model_runtime.geometric import reconstruct
+from model_runtime.geometric.rooms import Grid, room_cells, room_loops
+from model_runtime.hybrid import choose, support
+from model_runtime.language import Scene, Wall
+from model_runtime.metrics import score_scene
+from model_runtime.synth import generate_scene
+
+
+def _face(rng, a, b, z0, z1, step=0.02, holes=()):
+    a, b = np.array(a, float), np.array(b, float)
+    length = np.linalg.norm(b - a)
+    s, z = (g.ravel() for g in np.meshgrid(np.arange(0, length, step), np.arange(z0, z1, step)))
+    keep = np.ones(len(s), bool)
+    for h in holes:
+        keep &= ~((s > h[0]) & (s < h[1]) & (z > h[2]) & (z < h[3]))
+    xy = a + s[keep, None] * (b - a) / length
+    return np.c_[xy, z[keep]] + rng.normal(0, 0.003, (keep.sum(), 3))
+
+
+def _two_rooms(rng):
+    """Rooms 4 × 3 m and 3 × 3 m side by side, a 0.15 m partition at x = 4…4.15 with a
+    0.9 m door, a 1.2 × 1.0 m window in the first room's south wall; ceiling 2.6 m."""
+    h = 2.6
+    parts = []
+    door = (1.0, 1.9, -1.0, 2.05)
+    rooms = [((0, 0), (4, 0), (4, 3), (0, 3)), ((4.15, 0), (7.15, 0), (7.15, 3), (4.15, 3))]
+    for r, corners in enumerate(rooms):
+        for k in range(4):
+            a, b = corners[k], corners[(k + 1) % 4]
+            holes = []
+            if r == 0 and k == 0:
+                holes = [(1.4, 2.6, 0.9, 1.9)]  # window
+            if r == 0 and k == 1:
+                holes = [door]
+            if r == 1 and k == 3:  # the same door from the other side (this face runs from y=3 to 0)
+                holes = [(3 - door[1], 3 - door[0], door[2], door[3])]
+            parts.append(_face(rng, a, b, 0.0, h, holes=holes))
+        x0, y0 = corners[0]
+        x1, y1 = corners[2]
+        gx, gy = (g.ravel() for g in np.meshgrid(np.arange(x0 + 0.05, x1 - 0.05, 0.06), np.arange(y0 + 0.05, y1 - 0.05, 0.06)))
+        for z in (0.0, h):
+            parts.append(np.c_[gx, gy, np.full(len(gx), z)])
+    return np.concatenate(parts)
+
+
+def test_two_rooms_with_a_partition_a_door_through_both_walls_and_a_window():
+    xyz = _two_rooms(np.random.default_rng(0))
+    scene, report = reconstruct(xyz)
+    assert report.rooms == 2 and len(scene.walls) == 8
+    assert language.validate(scene) == []
+    corners = sorted({(round(w.a[0], 2), round(w.a[1], 2)) for w in scene.walls})
+    assert corners == [(0.0, 0.0), (0.0, 3.0), (4.0, 0.0), (4.0, 3.0), (4.15, 0.0), (4.15, 3.0), (7.15, 0.0), (7.15, 3.0)]
+    assert all(abs(w.height - 2.6) < 0.02 for w in scene.walls)
+    assert len(scene.doors) == 1 and scene.doors[0].wall1_id != -1  # one door, through both faces
+    door = scene.doors[0]
+    assert door.position[1] == pytest.approx(1.45, abs=0.03) and door.width == pytest.approx(0.9, abs=0.04)
+    assert door.position[0] == pytest.approx(4.075, abs=0.02)  # between the partition's faces
+    assert len(scene.windows) == 1
+    window = scene.windows[0]
+    assert window.width == pytest.approx(1.2, abs=0.04) and window.height == pytest.approx(1.0, abs=0.04)
+
+
+def test_a_synthetic_apartment_gets_most_walls_exactly():
+    synth = generate_scene(1_500_310)  # axis-aligned walls (the method reads walls along x and y only)
+    scene, report = reconstruct(synth.xyz[synth.good])
+    assert report.rooms >= 1 and language.validate(scene) == []
+    walls = score_scene(scene, synth.scene).classes["wall"]
+    assert walls.f1(0.05) >= 0.8  # measured 0.87 when written: a regression guard
+
+
+@pytest.mark.parametrize("points", [np.zeros((0, 3)), np.full((500, 3), np.nan), np.random.default_rng(1).normal(0, 1, (50, 3)),
+                                    np.random.default_rng(2).uniform(-5, 5, (20_000, 3))])
+def test_nothing_room_like_gives_an_empty_scene_and_a_reason(points):
+    scene, report = reconstruct(points)
+    assert len(scene.walls) == 0 and report.notes
+
+
+def test_a_wall_gap_does_not_lose_the_room():
+    """A room whose grid has one open edge on its north side is still a room (three of
+    four directions walled), where a flood from outside would have taken it."""
+    xs, ys = np.array([0.0, 2.0, 4.0]), np.array([0.0, 3.0])
+    wall_x = np.ones((3, 1), bool)
+    wall_x[1] = False  # no wall between the two cells
+    wall_y = np.ones((2, 2), bool)
+    wall_y[1, 1] = False  # the gap
+    labels = room_cells(Grid(xs, ys, wall_x, wall_y))
+    assert (labels == 0).all()
+    loop = room_loops(Grid(xs, ys, wall_x, wall_y), labels)[0]
+    assert sorted(loop) == [(0.0, 0.0), (0.0, 3.0), (4.0, 0.0), (4.0, 3.0)]
+
+
+def _wall(i, a, b, conf):
+    return Wall(i, (*a, 0.0), (*b, 0.0), 2.5, extra={"confidence": f"{conf:.2f}"})
+
+
+def test_hybrid_keeps_the_network_unless_the_points_clearly_support_the_other():
+    good = Scene(walls=[_wall(0, (0, 0), (4, 0), 0.9), _wall(1, (4, 0), (4, 3), 0.9)])
+    invented = Scene(walls=[*good.walls, _wall(2, (9, 9), (15, 9), 0.0)])  # 6 m the scan does not show
+    assert support(invented) < support(good)
+    chosen, info = choose(invented, good)
+    assert chosen is good and info["chosen"] == "geometric"
+    nearly = Scene(walls=[_wall(0, (0, 0), (4, 0), 0.88), _wall(1, (4, 0), (4, 3), 0.9)])
+    chosen, info = choose(nearly, good)  # within the margin: the network's scene stands
+    assert chosen is nearly and info["chosen"] == "network"
+    assert choose(Scene(), Scene())[1]["chosen"] == "network"
+
+
+def test_rooms_from_the_method_are_closed_loops():
+    xyz = _two_rooms(np.random.default_rng(3))
+    scene, _ = reconstruct(xyz)
+    rooms = geometry.find_rooms(scene.walls)
+    assert len(rooms) == 2
+    for room in rooms:
+        area = abs(0.5 * sum(p[0] * q[1] - q[0] * p[1] for p, q in zip(room.polygon, np.roll(room.polygon, -1, 0))))
+        assert area == pytest.approx(12.0, abs=0.2) or area == pytest.approx(9.0, abs=0.2)
+        assert math.isfinite(area)
