@@ -2,8 +2,10 @@
 openings from the points alone.
 
     points (z up, floor at 0, main walls along x and y: the canonical frame)
-      ──rooms──▶ wall faces, the cells they cut the plan into, free space, rooms, each
-                room's loop of walls (partitions come out as two parallel walls)
+      ──directions──▶ the two wall families (the axes, or one of them slanted)
+      ──rooms──▶ in coordinates where both families are axis-aligned: wall faces, the
+                cells they cut the plan into, free space, rooms, each room's loop of
+                walls (partitions come out as two parallel walls)
       ──refine──▶ the same fitting the network's layout gets (model_runtime.refine):
                 exact wall lines, corners, base and top, confidences
       ──openings──▶ holes in each wall's faces: doors (from the floor) and windows,
@@ -11,7 +13,7 @@ openings from the points alone.
                 hole finding
 
 It is exact where the points are, and knows nothing the points do not show: walls
-along x and y only (a wall at another angle is missed), a wall seen from neither side
+of two directions only (a third direction is missed), a wall seen from neither side
 is missing, and a hole in the points (glass, a missing patch) can read as a window.
 numpy only: it runs in Blender.
 """
@@ -24,6 +26,7 @@ import numpy as np
 
 from ..language import Scene
 from ..refine import RefineOptions, refine_scene
+from .directions import from_oblique, to_oblique, wall_normals
 from .openings import find_openings
 from .rooms import ceiling_map, face_lines, room_cells, room_loops, wall_edges, walls_of_rooms
 
@@ -47,16 +50,21 @@ def reconstruct(xyz: np.ndarray) -> tuple[Scene, GeometricReport]:
         report.notes.append("too few points for a geometric reconstruction")
         return Scene(), report
     ceiling = ceiling_map(xyz)
-    xs, ys = face_lines(xyz, ceiling)
+    normals = wall_normals(xyz[(xyz[:, 2] > 1.0) & (xyz[:, 2] < ceiling - 0.06), :2])  # walls, not the ceiling
+    oblique = np.c_[to_oblique(xyz[:, :2], normals), xyz[:, 2]]  # both wall families along the axes here
+    xs, ys = face_lines(oblique, ceiling)
     report.lines = len(xs) + len(ys)
-    grid = wall_edges(xyz, xs, ys, ceiling)
+    grid = wall_edges(oblique, xs, ys, ceiling)
     labels = room_cells(grid)
     loops = room_loops(grid, labels)
     report.rooms = len(loops)
     if not loops:
         report.notes.append("no closed room found in the points")
         return Scene(), report
-    heights = _room_heights(xyz, ceiling, grid.xs, grid.ys, labels)
+    heights = _room_heights(oblique, ceiling, grid.xs, grid.ys, labels)
+    loops = [[tuple(p) for p in from_oblique(np.array(loop), normals)] for loop in loops]
+    if np.linalg.det(normals) < 0:  # a mirroring map reverses the loops: keep them counter-clockwise
+        loops = [loop[::-1] for loop in loops]
     scene = Scene(walls=walls_of_rooms(loops, heights))
     scene, _ = refine_scene(scene, xyz, RefineOptions(band=0.08))
     scene = find_openings(scene, xyz)

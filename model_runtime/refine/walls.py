@@ -46,14 +46,25 @@ def _frame(wall: Wall):
     return a, b, length, u, np.array([-u[1], u[0]])
 
 
+def dominant_axis(angles: np.ndarray, weights: np.ndarray) -> float:
+    """The direction (mod 90°) that most weight follows: the peak of a histogram of the
+    angles mod 90°, refined to the weighted mean of the angles near it. Not the mean of
+    all: a plan with a slanted family of walls must not tilt the main axes towards it."""
+    if len(angles) == 0:
+        return 0.0
+    folded = np.mod(angles, math.pi / 2)
+    bins = np.floor(folded / math.radians(0.5)).astype(int) % 180
+    peak = (int(np.argmax(np.bincount(bins, weights=weights, minlength=180))) + 0.5) * math.radians(0.5)
+    offset = (folded - peak + math.pi / 4) % (math.pi / 2) - math.pi / 4  # each angle's offset from the peak
+    near = np.abs(offset) < math.radians(1.0)
+    return float(peak + np.average(offset[near], weights=weights[near]))
+
+
 def main_axis(walls: list[Wall]) -> float:
     """The direction (mod 90°) most wall length follows."""
-    if not walls:
-        return 0.0
     frames = [_frame(w) for w in walls]
     angles = np.array([math.atan2(f[3][1], f[3][0]) for f in frames])
-    lengths = np.array([f[2] for f in frames])
-    return math.atan2((lengths * np.sin(4 * angles)).sum(), (lengths * np.cos(4 * angles)).sum()) / 4
+    return dominant_axis(angles, np.array([f[2] for f in frames], float))
 
 
 def fit_wall(grid: PointGrid, wall: Wall, *, band: float, min_points: int, axis: float | None = None,
@@ -213,8 +224,7 @@ def consistent_directions(supports: list[WallSupport], axis: float) -> None:
         return
     weights = np.array([len(supports[i].xy) for i in fitted], float)
     angles = np.array([supports[i].fit.angle for i in fitted])
-    main = math.atan2((weights * np.sin(4 * angles)).sum(), (weights * np.cos(4 * angles)).sum()) / 4 \
-        if len(fitted) >= 3 else axis
+    main = dominant_axis(angles, weights) if len(fitted) >= 3 else axis
     wrap = lambda x: (x + math.pi / 2) % math.pi - math.pi / 2  # noqa: E731 (difference of undirected angles)
     targets: dict[int, float] = {}
     rest = []
