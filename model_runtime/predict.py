@@ -27,6 +27,7 @@ DEFAULT_WEIGHTS = Path(__file__).parent / "weights" / "scenescript_small.npz"
 BACKENDS = ("numpy", "torch")
 STAGES = ("read", "preprocess", "encoder", "decoder", "postprocess", "refine", "geometric")
 METHODS = ("network", "geometric", "hybrid")  # see model_runtime.geometric and model_runtime.hybrid
+DEFAULT_METHOD = "network"
 SCENE_POINTS = "semidense_points.csv.gz"  # the dataset's scan inside a scene folder
 SCENE_SCRIPT = "ase_scene_language.txt"  # its ground truth: never a scan
 
@@ -74,7 +75,7 @@ class Backend:
 
 def predict_scan(path_or_cloud, *, weights=None, backend: str = "numpy", max_len: int | None = None,
                  timings: dict | None = None, up: str = "auto", progress=None,
-                 reader_options: dict | None = None, refine: bool = True, method: str = "network"):
+                 reader_options: dict | None = None, refine: bool = True, method: str = DEFAULT_METHOD):
     """A scan (a file path, a PointCloud or an (N, 3) array) → (Scene in the scan's frame, info).
 
     `weights`: an .npz path (the shipped one when None) or a loaded `Backend` (reused
@@ -191,8 +192,8 @@ def add_arguments(parser) -> None:
     parser.add_argument("--weights", type=Path, default=None, help=f"an .npz of weights (default {DEFAULT_WEIGHTS})")
     parser.add_argument("--max-len", type=int, default=None, help="most decoder steps (default: the model's)")
     parser.add_argument("--up", default="auto", help="the scan's up axis: auto, z, y, x, -z, -y, -x")
-    parser.add_argument("--method", choices=METHODS, default="network",
-                        help="network (default), geometric (from the points alone, no weights) or hybrid")
+    parser.add_argument("--method", choices=METHODS, default=DEFAULT_METHOD,
+                        help=f"network, geometric (from the points alone, no weights) or hybrid (default {DEFAULT_METHOD})")
     parser.add_argument("--no-refine", dest="refine", action="store_false",
                         help="write the network's geometry as it is, not fitted to the scan's points")
     add_reader_arguments(parser)

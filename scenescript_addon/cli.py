@@ -78,7 +78,7 @@ def build_parser() -> argparse.ArgumentParser:
     _add_room_arguments(reconstruct_command)
     reconstruct_command.add_argument("--format", default=".glb", metavar="EXT",
                                      help="file type for each scan when OUT is a folder (default: .glb)")
-    reconstruct_command.add_argument("--method", choices=predict.METHODS, default="network",
+    reconstruct_command.add_argument("--method", choices=predict.METHODS, default=predict.DEFAULT_METHOD,
                                      help="network (default): the trained network's layout, fitted to the scan; "
                                           "geometric: from the points alone, no weights needed; "
                                           "hybrid: both, the one the scan supports better")

@@ -70,7 +70,7 @@ METHOD_ITEMS = [
 
 
 class SCENESCRIPT_PG_reconstruct(PropertyGroup):
-    method: EnumProperty(name="Method", items=METHOD_ITEMS, default="network",
+    method: EnumProperty(name="Method", items=METHOD_ITEMS, default=predict.DEFAULT_METHOD,
                          description="Who writes the scene script: the network, the points alone, or both")
     backend: EnumProperty(name="Backend", items=_backend_items,
                           description="Which implementation of the network runs the scan")
@@ -169,7 +169,7 @@ class Job:
     ("done", (scene, info)), ("error", one-line reason) or ("cancelled", None)."""
 
     def __init__(self, points: np.ndarray, *, name: str, weights: Path, backend: str, refine: bool = True,
-                 method: str = "network"):
+                 method: str = predict.DEFAULT_METHOD):
         self.points, self.name, self.weights, self.backend = points, name, Path(weights), backend
         self.refine, self.method = refine, method
         self.messages: queue.Queue = queue.Queue()

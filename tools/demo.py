@@ -47,14 +47,16 @@ def f1_table(predicted: Path, truth: Path) -> str:
 def main(argv=None) -> int:
     parser = argparse.ArgumentParser(description="Reconstruct the bundled example scan into out/.")
     parser.add_argument("--weights", help="other trained weights (default: the shipped ones)")
+    parser.add_argument("--method", default=None, help="network, geometric or hybrid (default: the product's default)")
     args = parser.parse_args(argv)
     OUT.mkdir(exist_ok=True)
     scan, truth = EXAMPLE / "semidense_points.csv.gz", EXAMPLE / "ase_scene_language.txt"
     script = OUT / "apartment.txt"
     weights = ["--weights", str(Path(args.weights).resolve())] if args.weights else []
     # The network's script, the editable .blend (room + scan) and the preview ...
+    method = ["--method", args.method] if args.method else []
     t_reconstruct, printed = run("scenescript_addon", "reconstruct", str(scan), "-o", str(OUT / "apartment.blend"),
-                                 "--preview", str(OUT / "apartment.png"), *weights)
+                                 "--preview", str(OUT / "apartment.png"), *weights, *method)
     # ... and the .glb, built from that same script (no second inference)
     t_glb, _ = run("scenescript_addon", "build", str(script), "-o", str(OUT / "apartment.glb"))
     for name in ("apartment.glb", "apartment.blend", "apartment.png", "apartment.txt", "apartment.json"):

@@ -1,6 +1,7 @@
 """Reconstruct the two real scans (no ground truth) and write the README's pictures to docs/real/.
 
     .venv/bin/python tools/real_scans.py [--weights W.npz] [--out docs/real] [--aria-thresholds loose|default]
+        [--methods network,geometric,hybrid]
 
 The scans, in ../shared/samples/real/ (see SOURCES.md there for origin and licence):
   pcl_room_scan1.pcd                       a 360° lidar scan of a room, z up
@@ -8,10 +9,11 @@ The scans, in ../shared/samples/real/ (see SOURCES.md there for origin and licen
 
 Both are z up (SOURCES.md), so `--up z` is passed rather than guessed. Each goes
 through the command a user runs, `python -m scenescript_addon reconstruct SCAN
--o ROOM.glb --preview PNG --script-out TXT`, and this writes, per scan NAME:
-  NAME.png          the Blender preview of the reconstructed room
-  NAME.txt          the predicted scene script
-  NAME_topdown.png  the scan seen from above with the predicted walls (black), doors
+-o ROOM.glb --method METHOD --preview PNG --script-out TXT`, once per method, and this
+writes, per scan NAME and METHOD:
+  NAME_METHOD.png          the Blender preview of the reconstructed room
+  NAME_METHOD.txt          the predicted scene script
+  NAME_METHOD_topdown.png  the scan seen from above with the predicted walls (black), doors
                     (orange) and windows (blue) drawn over it: how the prediction sits
                     on the points. Floors and ceilings would hide the walls from above,
                     so only points from 0.25 m to 2.0 m above the detected floor are
@@ -51,10 +53,11 @@ def read_scan(path: Path, aria_thresholds: str):
 
 
 def reconstruct(scan: Path, out: Path, name: str, weights: Path | None, work: Path,
-                thresholds: dict | None) -> tuple[float, str]:
+                thresholds: dict | None, method: str) -> tuple[float, str]:
     """Run the Blender command line on `scan`; (seconds, its 'timings:' line). RuntimeError
     with the command's own last line on failure."""
     command = [sys.executable, "-m", "scenescript_addon", "reconstruct", str(scan), "-o", str(work / f"{name}.glb"),
+               "--method", method,
                "--preview", str(out / f"{name}.png"), "--script-out", str(out / f"{name}.txt"), "--up", "z"]
     if thresholds:
         command += ["--max-inv-dist-std", repr(thresholds["max_inv_dist_std"]),
@@ -94,8 +97,6 @@ def draw_topdown(cloud, script: Path, path: Path) -> int:
 
 
 def main(argv=None) -> int:
-    from model_runtime import language
-    from model_runtime.pointcloud import CloudReadError
     from model_runtime.predict import DEFAULT_WEIGHTS
 
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
@@ -104,7 +105,13 @@ def main(argv=None) -> int:
     parser.add_argument("--samples", type=Path, default=SAMPLES, help="the folder of the real scans")
     parser.add_argument("--aria-thresholds", choices=("loose", "default"), default="loose",
                         help="the Aria reader's thresholds: SOURCES.md's looser ones (default) or SceneScript's")
+    parser.add_argument("--methods", default="network,geometric,hybrid", help="comma-separated (default: all three)")
     args = parser.parse_args(argv)
+    methods = [m for m in args.methods.split(",") if m]
+    unknown = [m for m in methods if m not in ("network", "geometric", "hybrid")]
+    if unknown or not methods:
+        print(f"error: --methods: unknown {', '.join(unknown) or 'none given'}", file=sys.stderr)
+        return 2
     weights = args.weights.resolve() if args.weights else None
     if not (weights or DEFAULT_WEIGHTS).is_file():
         print(f"error: no weights at {weights or DEFAULT_WEIGHTS}; pass --weights W.npz", file=sys.stderr)
@@ -115,35 +122,37 @@ def main(argv=None) -> int:
     with tempfile.TemporaryDirectory(prefix="real_scans_") as tmp:
         work = Path(tmp)
         for file_name in (PCL, ARIA):
-            path = args.samples / file_name
-            name = file_name.split(".")[0]
-            try:
-                started = time.perf_counter()
-                cloud = read_scan(path, args.aria_thresholds)
-                read_s = time.perf_counter() - started
-                loose = file_name == ARIA and args.aria_thresholds == "loose"
-                seconds, timings = reconstruct(path, args.out, name, weights, work, LOOSE if loose else None)
-                drawn = draw_topdown(cloud, args.out / f"{name}.txt", args.out / f"{name}_topdown.png")
-            except CloudReadError as exc:  # names the file already
-                failed += 1
-                print(f"error: {exc}", file=sys.stderr)
-                continue
-            except (RuntimeError, ValueError, OSError) as exc:
-                failed += 1
-                print(f"error: {file_name}: {exc}", file=sys.stderr)
-                continue
-            scene = language.parse((args.out / f"{name}.txt").read_text(encoding="utf-8"))
-            if file_name == ARIA:
-                other = "default" if args.aria_thresholds == "loose" else "loose"
-                print(f"{file_name}: {args.aria_thresholds} thresholds; the {other} ones would keep "
-                      f"{len(read_scan(path, other)):,} points")
-            print(f"{file_name}: {len(cloud):,} points read in {read_s:.2f} s ({drawn:,} at wall height drawn) → "
-                  f"{len(scene.walls)} walls, {len(scene.doors)} doors, {len(scene.windows)} windows "
-                  f"in {seconds:.1f} s (whole command, Blender included)")
-            print(f"  {timings}")
-            for suffix in (".png", ".txt", "_topdown.png"):
-                print(f"  {args.out / (name + suffix)}")
+            for method in methods:
+                failed += not _one(args, file_name, method, weights, work)
     return 1 if failed else 0
+
+
+def _one(args, file_name: str, method: str, weights, work: Path) -> bool:
+    """One scan by one method: the pictures and script, and a summary printed. False on failure."""
+    from model_runtime import language
+    from model_runtime.pointcloud import CloudReadError
+
+    path = args.samples / file_name
+    name = f"{file_name.split('.')[0]}_{method}"
+    try:
+        started = time.perf_counter()
+        cloud = read_scan(path, args.aria_thresholds)
+        read_s = time.perf_counter() - started
+        loose = file_name == ARIA and args.aria_thresholds == "loose"
+        seconds, timings = reconstruct(path, args.out, name, weights, work, LOOSE if loose else None, method)
+        drawn = draw_topdown(cloud, args.out / f"{name}.txt", args.out / f"{name}_topdown.png")
+    except CloudReadError as exc:  # names the file already
+        print(f"error: {exc}", file=sys.stderr)
+        return False
+    except (RuntimeError, ValueError, OSError) as exc:
+        print(f"error: {file_name} ({method}): {exc}", file=sys.stderr)
+        return False
+    scene = language.parse((args.out / f"{name}.txt").read_text(encoding="utf-8"))
+    print(f"{file_name} [{method}]: {len(cloud):,} points read in {read_s:.2f} s ({drawn:,} at wall height drawn) → "
+          f"{len(scene.walls)} walls, {len(scene.doors)} doors, {len(scene.windows)} windows "
+          f"in {seconds:.1f} s (whole command, Blender included)")
+    print(f"  {timings}")
+    return True
 
 
 if __name__ == "__main__":

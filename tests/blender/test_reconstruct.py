@@ -215,9 +215,9 @@ def synth_cloud(empty_scene, synth_file):
     return obj
 
 
-def test_the_methods_are_the_cores_and_network_is_the_default(addon, empty_scene):
+def test_the_methods_are_the_cores_and_the_default_is_theirs(addon, empty_scene):
     settings = bpy.context.scene.scenescript_reconstruct
-    assert settings.method == "network"
+    assert settings.method == predict.DEFAULT_METHOD
     items = settings.bl_rna.properties["method"].enum_items
     assert tuple(item.identifier for item in items) == predict.METHODS
     assert all(item.description for item in items)
@@ -298,6 +298,6 @@ def test_the_panel_draws_the_method_and_greys_what_it_does_not_use(addon, cloud,
 
 def test_the_command_line_takes_a_method(addon):
     parser = addon.cli.build_parser()
-    assert parser.parse_args(["reconstruct", "scan.ply", "-o", "room.glb"]).method == "network"
+    assert parser.parse_args(["reconstruct", "scan.ply", "-o", "room.glb"]).method == predict.DEFAULT_METHOD
     for method in predict.METHODS:
         assert parser.parse_args(["reconstruct", "scan.ply", "-o", "room.glb", "--method", method]).method == method
