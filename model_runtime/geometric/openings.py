@@ -140,10 +140,11 @@ def _runs(mask: np.ndarray) -> list[tuple[int, int]]:
 
 
 def _longest_gap(column: np.ndarray) -> tuple[int, int] | None:
-    """The longest run of empty cells with points both below and above it."""
+    """The longest run of empty cells with points below it (a sill; a tall window may
+    reach the ceiling, so points above are not asked for)."""
     best = None
     for k0, k1 in _runs(~column):
-        if k0 > 0 and k1 < len(column) and (best is None or k1 - k0 > best[1] - best[0]):
+        if k0 > 0 and (best is None or k1 - k0 > best[1] - best[0]):
             best = (k0, k1)
     return best
 
