@@ -22,7 +22,7 @@ from dataclasses import dataclass, field, replace
 import numpy as np
 
 from . import geometry
-from .language import DOOR_ID_BASE, WINDOW_ID_BASE, Scene, Wall, validate
+from .language import DOOR_ID_BASE, WINDOW_ID_BASE, Door, Scene, Wall, Window, validate
 from .model import codec
 from .model.features import network_to_canonical_matrix
 
@@ -166,4 +166,17 @@ def network_scene_to_scan(scene: Scene, report: CleanReport, to_scan: np.ndarray
     matrix, tilt = network_to_scan(np.eye(4) if to_scan is None else to_scan, up)
     if tilt > 0.5:
         report.notes.append(f"the scan is tilted {tilt:.1f}°; the script is in its levelled frame")
-    return geometry.transform_scene(scene, matrix)
+    return round_values(geometry.transform_scene(scene, matrix))
+
+
+DECIMALS = 6  # the scripts' numbers, to the micrometre: far finer than any scan, and short lines
+
+
+def round_values(scene: Scene) -> Scene:
+    """Every coordinate and size of the scene rounded to DECIMALS."""
+    r = lambda v: round(float(v), DECIMALS)  # noqa: E731
+    walls = [replace(w, a=tuple(map(r, w.a)), b=tuple(map(r, w.b)), height=r(w.height)) for w in scene.walls]
+    openings = [replace(o, position=tuple(map(r, o.position)), width=r(o.width), height=r(o.height))
+                for o in scene.openings]
+    return Scene(walls=walls, doors=[o for o in openings if isinstance(o, Door)],
+                 windows=[o for o in openings if isinstance(o, Window)], bboxes=list(scene.bboxes))

@@ -19,6 +19,7 @@ import numpy as np
 from .. import geometry
 from ..language import DOOR_ID_BASE, WINDOW_ID_BASE, Door, Scene, Wall, Window
 from ..refine.grid import PointGrid
+from ..refine import with_confidence
 from ..refine.openings import fit_opening
 
 FACE_BAND = 0.03  # m
@@ -55,7 +56,7 @@ def find_openings(scene: Scene, xyz: np.ndarray) -> Scene:
         density = _density(grid, wall)
         fit = fit_opening(grid, attached, wall, behind, density)
         if fit.edges_found >= 3:
-            openings.append(fit.opening)
+            openings.append(with_confidence(fit.opening, 0.25 * fit.edges_found * fit.emptiness))
     found = Scene(walls=list(scene.walls), doors=[o for o in openings if isinstance(o, Door)],
                   windows=[o for o in openings if isinstance(o, Window)], bboxes=list(scene.bboxes))
     return _without_overlaps(found)

@@ -86,14 +86,14 @@ def refine_scene(scene: Scene, xyz: np.ndarray, options: RefineOptions | None = 
             continue
         if fit.edges_found < 2:
             fit_o = _follow_wall(o, scene.wall_by_id()[o.wall0_id], wall)  # moved with its wall, shape kept
-            openings.append(_with_confidence(fit_o, 0.25 * fit.edges_found * fit.emptiness))
+            openings.append(with_confidence(fit_o, 0.25 * fit.edges_found * fit.emptiness))
             report.kept.append(f"{type(o).__name__.lower()} {o.id}: its hole was not found in the points")
             continue
         report.openings_refined += 1
-        openings.append(_with_confidence(fit.opening, 0.25 * fit.edges_found * fit.emptiness))
+        openings.append(with_confidence(fit.opening, 0.25 * fit.edges_found * fit.emptiness))
 
     openings = [_inside_walls(o, by_id) for o in openings]
-    walls = [_with_confidence(w, _wall_confidence(w, s, [o for o in openings if w.id in o.wall_ids])) if chosen(w)
+    walls = [with_confidence(w, _wall_confidence(w, s, [o for o in openings if w.id in o.wall_ids])) if chosen(w)
              else w for w, s in zip(walls, supports)]
     before = {e.id: e for e in scene.entities}
     walls = [_rounded(w, before[w.id]) for w in walls]
@@ -188,7 +188,8 @@ def _wall_confidence(wall: Wall, support: WallSupport, openings) -> float:
     return float(coverage * math.exp(-0.5 * (support.fit.rms / RESIDUAL_SCALE) ** 2))
 
 
-def _with_confidence(entity, value: float):
+def with_confidence(entity, value: float):
+    """The entity with its confidence field set (two decimals, clamped to 0…1)."""
     extra = dict(entity.extra)
     extra[CONFIDENCE_KEY] = f"{min(1.0, max(0.0, value)):.2f}"
     return replace(entity, extra=extra)
@@ -214,13 +215,13 @@ def _valid_or_original(refined: Scene, original: Scene, report: RefineReport) ->
     if not bad:
         return refined
     before = {e.id: e for e in original.entities}
-    mended = Scene.from_entities(_with_confidence(before[e.id], 0.0) if e.id in bad and e.id in before else e
+    mended = Scene.from_entities(with_confidence(before[e.id], 0.0) if e.id in bad and e.id in before else e
                                  for e in refined.entities)
     still = refused(mended)
     report.kept += [f"entity {i}: its refined form is not valid; kept as predicted" for i in sorted(bad - still)]
     if any(isinstance(e, Wall) and e.id in still for e in mended.entities):
         report.kept.append("the refined walls did not validate; the whole prediction is kept")
-        return Scene.from_entities(_with_confidence(e, 0.0) for e in original.entities)
+        return Scene.from_entities(with_confidence(e, 0.0) for e in original.entities)
     if still:
         report.kept += [f"opening {i}: no valid place on its refined wall; left out" for i in sorted(still)]
         mended = Scene.from_entities(e for e in mended.entities if e.id not in still)
