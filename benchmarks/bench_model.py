@@ -186,9 +186,9 @@ def main() -> int:
             scenes = {}
             for name, backend in backends.items():
                 if i == 0:  # warm-up: first-call costs (allocation, torch's lazy set-up) are not a scan's
-                    predict_scan(scan, weights=backend)
+                    predict_scan(scan, weights=backend, method="network")
                 timings: dict = {}
-                scene, info = predict_scan(scan, weights=backend, timings=timings)
+                scene, info = predict_scan(scan, weights=backend, timings=timings, method="network")
                 runs[name].append(timings)
                 scores[name].append(score_scene(scene, synth.scene, name=f"{synth.seed}-{kind}"))
                 if name == names[0]:

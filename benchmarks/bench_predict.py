@@ -111,7 +111,7 @@ def main() -> int:
         runs, info = [], {}
         for _ in range(args.repeats + 1):  # the first run warms caches and is not counted
             timings: dict = {}
-            _, info = predict_scan(scan, weights=backend, timings=timings)
+            _, info = predict_scan(scan, weights=backend, timings=timings, method="network")
             runs.append(timings)
         runs = runs[1:]
         totals = [sum(r[s] for s in STAGES) for r in runs]

@@ -106,6 +106,7 @@ def test_the_cloud_is_read_in_world_space(addon, cloud):
     ("garbage.npz", "not a readable .npz"),          # not weights at all
 ])
 def test_failures_report_one_line_and_leave_the_scene_as_it_was(addon, cloud, files, weights, reason):
+    bpy.context.scene.scenescript_reconstruct.method = "network"  # the network's own failures
     before = scene_state()
     texts = [t.name for t in bpy.data.texts]
     with pytest.raises(RuntimeError) as error:  # an operator that reports ERROR raises from Python

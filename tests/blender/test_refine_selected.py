@@ -300,7 +300,7 @@ def test_the_panels_draw_the_refine_toggle_and_the_colour_toggle(addon, build_ro
 def test_reconstruct_builds_with_refine_off_and_on(addon, cloud, files, refine):  # noqa: F811 - fixtures
     settings = bpy.context.scene.scenescript_reconstruct
     assert settings.refine  # on by default
-    settings.refine = refine
+    settings.refine, settings.method = refine, "network"  # the toggle applies to the network's scene
     assert reconstruct(files / "walls.npz") == {"FINISHED"}
     script = language.parse(bpy.data.texts["room.txt"].as_string())
     assert len(script.walls) > 0

@@ -83,7 +83,7 @@ def test_no_refine_writes_the_network_geometry_unscored_in_each_process(files, t
     for name in ("a.ply", "b.ply"):
         (scans / name).write_bytes((files / "scans" / "room.ply").read_bytes())
     out = tmp_path / "rooms"
-    result = run_cli(scans, "-o", out, "--jobs", "2", "--no-refine", "--weights", files / "walls.npz")
+    result = run_cli(scans, "-o", out, "--jobs", "2", "--method", "network", "--no-refine", "--weights", files / "walls.npz")
     assert result.returncode == 0, result.stderr
     assert result.stdout.count("(not refined)") == 2, result.stdout  # passed on to both processes
     for name in ("a", "b"):
