@@ -26,6 +26,7 @@ import numpy as np
 
 from ..language import Scene
 from ..refine import RefineOptions, refine_scene
+from ..refine.grid import within_extent
 from .directions import from_oblique, to_oblique, wall_normals
 from .openings import find_openings
 from .rooms import ceiling_map, face_lines, room_cells, room_loops, wall_edges, walls_of_rooms
@@ -44,8 +45,7 @@ class GeometricReport:
 def reconstruct(xyz: np.ndarray) -> tuple[Scene, GeometricReport]:
     """A scene (in the points' frame) from the points alone."""
     report = GeometricReport()
-    xyz = np.asarray(xyz, np.float64).reshape(-1, 3)
-    xyz = xyz[np.isfinite(xyz).all(1)]
+    xyz = within_extent(xyz)
     if len(xyz) < 100:
         report.notes.append("too few points for a geometric reconstruction")
         return Scene(), report

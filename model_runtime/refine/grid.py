@@ -12,11 +12,28 @@ import math
 import numpy as np
 
 CELL = 0.5  # m
+EXTENT_QUANTILE = 0.0005  # the floor plan's extent: this far into the points from either side …
+EXTENT_MARGIN = 1.0  # m … plus this much
+
+
+def within_extent(xyz: np.ndarray) -> np.ndarray:
+    """The points inside the scan's floor-plan extent (quantiles, plus a margin): a few far
+    outliers — a depth that crossed zero lands kilometres away — must not size a grid
+    or a histogram."""
+    xyz = np.asarray(xyz, np.float64).reshape(-1, 3)
+    xyz = xyz[np.isfinite(xyz).all(1)]
+    if len(xyz) == 0:
+        return xyz
+    lo = np.quantile(xyz[:, :2], EXTENT_QUANTILE, axis=0) - EXTENT_MARGIN
+    hi = np.quantile(xyz[:, :2], 1 - EXTENT_QUANTILE, axis=0) + EXTENT_MARGIN
+    return xyz[((xyz[:, :2] >= lo) & (xyz[:, :2] <= hi)).all(1)]
 
 
 class PointGrid:
+    """The points inside the scan's extent (`within_extent`), bucketed by floor-plan cell."""
+
     def __init__(self, xyz: np.ndarray, cell: float = CELL):
-        self.xyz = np.asarray(xyz, np.float64).reshape(-1, 3)
+        self.xyz = within_extent(xyz)
         self.cell = cell
         if len(self.xyz) == 0:
             self.origin, self.shape = np.zeros(2), (1, 1)

@@ -166,3 +166,17 @@ def test_fit_line_ignores_clutter_and_empty_run_finds_edges():
     assert empty_run(values, 1.4, 0.0, 3.0, 0.02) == pytest.approx((0.99, 1.8), abs=1e-9)
     assert empty_run(values, 0.5, 0.0, 3.0, 0.02) is None  # the centre sits on points
     assert empty_run(np.zeros(0), 0.5, 0.0, 3.0, 0.02) is None  # no points: no edge seen
+
+
+def test_far_outliers_do_not_size_the_grid():
+    """A depth that crossed zero lands kilometres away: the floor-plan grid (and the
+    geometric method's histograms) must be sized by the scan, not by it."""
+    rng = np.random.default_rng(10)
+    xyz, walls = _box_room(rng)
+    far = np.array([[3.0e6, -2.0e6, 1.0], [-5.0e5, 4.0e6, 0.5]])
+    refined, report = refine_scene(Scene(walls=walls), np.concatenate([xyz, far]))
+    assert report.walls_refined == 4
+    from model_runtime.geometric import reconstruct
+
+    scene, _ = reconstruct(np.concatenate([xyz, far]))
+    assert len(scene.walls) == 4
