@@ -161,27 +161,49 @@ def room_cells(grid: Grid) -> np.ndarray:
 
     outside = ~_enclosed(grid)
     labels = np.full((nx, ny), -1)
-    room = 0
+    areas = []
     for i in range(nx):
         for j in range(ny):
             if labels[i, j] >= 0 or outside[i, j] or solid[i, j]:
                 continue
-            members, queue = [], deque([(i, j)])
-            labels[i, j] = room
+            labels[i, j], area, queue = len(areas), 0.0, deque([(i, j)])
             while queue:
                 cell = queue.popleft()
-                members.append(cell)
+                area += w[cell[0]] * h[cell[1]]
                 for n in neighbours(*cell):
                     if labels[n] < 0 and not outside[n] and not solid[n]:
-                        labels[n] = room
+                        labels[n] = len(areas)
                         queue.append(n)
-            if sum(w[a] * h[b] for a, b in members) < MIN_ROOM_AREA:
-                for cell in members:
-                    labels[cell] = -2  # too small to be a room (a cupboard's gap, a wall's shadow)
-                continue
-            room += 1
-    labels[labels < -1] = -1
-    return labels
+            areas.append(area)
+    return _merge_small(labels, np.array(areas), w, h)
+
+
+def _merge_small(labels: np.ndarray, areas: np.ndarray, w: np.ndarray, h: np.ndarray) -> np.ndarray:
+    """Regions too small to be rooms are dropped — except one that lies inside a room's
+    bounding box and borders it: the floor behind a wardrobe whose front reads as a
+    wall. It joins that room, so the room's wall runs behind the wardrobe, not along
+    its front. Rooms are then numbered 0, 1, … in order."""
+    nx, ny = labels.shape
+    small = {r for r in range(len(areas)) if areas[r] < MIN_ROOM_AREA}
+    boxes = {}
+    for r in set(range(len(areas))) - small:
+        ii, jj = np.nonzero(labels == r)
+        boxes[r] = (ii.min(), ii.max(), jj.min(), jj.max())
+    for region in small:
+        ii, jj = np.nonzero(labels == region)
+        target = -1
+        for r, (i0, i1, j0, j1) in boxes.items():
+            inside = ii.min() >= i0 and ii.max() <= i1 and jj.min() >= j0 and jj.max() <= j1
+            borders = any(labels[a, b] == r for i, j in zip(ii, jj)
+                          for a, b in ((i - 1, j), (i + 1, j), (i, j - 1), (i, j + 1)) if 0 <= a < nx and 0 <= b < ny)
+            if inside and borders:
+                target = r
+                break
+        labels[labels == region] = target
+    kept = sorted(set(np.unique(labels[labels >= 0]).tolist()))
+    renumber = np.full(len(areas) + 1, -1)
+    renumber[kept] = np.arange(len(kept))
+    return np.where(labels >= 0, renumber[labels], -1)
 
 
 def room_loops(grid: Grid, labels: np.ndarray) -> list[list[tuple[float, float]]]:
