@@ -5,7 +5,8 @@ openings from the points alone.
       ──directions──▶ the two wall families (the axes, or one of them slanted)
       ──rooms──▶ in coordinates where both families are axis-aligned: wall faces, the
                 cells they cut the plan into, free space, rooms, each room's loop of
-                walls (partitions come out as two parallel walls)
+                walls (partitions come out as two parallel walls); a scan that closes
+                no room gives the stretches of wall it shows, each on its own
       ──refine──▶ the same fitting the network's layout gets (model_runtime.refine):
                 exact wall lines, corners, base and top, confidences
       ──openings──▶ holes in each wall's faces: doors (from the floor) and windows,
@@ -24,12 +25,14 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from ..language import Scene
-from ..refine import RefineOptions, refine_scene
+from ..language import Scene, Wall
+
+FREE_WALL_CONFIDENCE = 0.3  # a wall of no room is kept only if the points cover this much of it
+from ..refine import RefineOptions, confidence, refine_scene
 from ..refine.grid import within_extent
 from .directions import from_oblique, to_oblique, wall_normals
 from .openings import find_openings
-from .rooms import ceiling_map, face_lines, room_cells, room_loops, wall_edges, walls_of_rooms
+from .rooms import ceiling_map, face_lines, free_walls, room_cells, room_loops, wall_edges, walls_of_rooms
 
 
 @dataclass
@@ -58,26 +61,41 @@ def reconstruct(xyz: np.ndarray) -> tuple[Scene, GeometricReport]:
     labels = room_cells(grid)
     loops = room_loops(grid, labels)
     report.rooms = len(loops)
-    if not loops:
-        report.notes.append("no closed room found in the points")
-        return Scene(), report
     heights = _room_heights(oblique, ceiling, grid.xs, grid.ys, labels)
     loops = [[tuple(p) for p in from_oblique(np.array(loop), normals)] for loop in loops]
     if np.linalg.det(normals) < 0:  # a mirroring map reverses the loops: keep them counter-clockwise
         loops = [loop[::-1] for loop in loops]
-    scene = Scene(walls=walls_of_rooms(loops, heights))
+    walls = walls_of_rooms(loops, heights)
+    if not walls:  # a partial scan (a walk that closed no room): the walls it shows, each on its own
+        top = float(np.median(ceiling))
+        for a, b in free_walls(grid, labels):
+            (ax, ay), (bx, by) = from_oblique(np.array([a, b]), normals)
+            walls.append(Wall(id=len(walls), a=(float(ax), float(ay), 0.0), b=(float(bx), float(by), 0.0), height=top))
+    if not walls:
+        report.notes.append("no walls found in the points")
+        return Scene(), report
+    if not loops:
+        report.notes.append("no closed room found in the points: walls only")
+    scene = Scene(walls=walls)
     scene, _ = refine_scene(scene, xyz, RefineOptions(band=0.08))
+    if not loops:  # walls on their own must stand on their points: noise makes lines too
+        scene = Scene(walls=[w for w in scene.walls if (confidence(w) or 0.0) >= FREE_WALL_CONFIDENCE])
+        if not scene.walls:
+            report.notes.append("no walls found in the points")
+            return Scene(), report
     scene = find_openings(scene, xyz)
     return scene, report
 
 
 def _room_heights(xyz, ceiling, xs, ys, labels) -> list[float]:
     """Each room's ceiling: the median ceiling height over its points."""
+    if labels.size == 0 or labels.max() < 0:
+        return []
     i = np.clip(np.searchsorted(xs, xyz[:, 0]) - 1, 0, len(xs) - 2)
     j = np.clip(np.searchsorted(ys, xyz[:, 1]) - 1, 0, len(ys) - 2)
     room = labels[i, j]
     heights = []
-    for r in range(int(labels.max()) + 1):
+    for r in range(int(labels.max()) + 1 if labels.size else 0):
         values = ceiling[room == r]
         heights.append(float(np.median(values)) if len(values) else 2.5)
     return heights

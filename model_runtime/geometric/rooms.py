@@ -36,6 +36,7 @@ WALL_COVERAGE = 0.5  # share of a cell edge with points along it for the edge to
 PARTITION_MAX = 0.32  # m: a cell this thin between two walls is the inside of a partition
 GAP_FILL = 1.0  # m: an open stretch of a line this short between two walls is filled
 MIN_ROOM_AREA = 1.5  # m²
+MIN_FREE_WALL = 1.0  # m
 
 
 @dataclass
@@ -256,6 +257,27 @@ def _corners_only(poly):
         if abs((b[0] - a[0]) * (c[1] - b[1]) - (b[1] - a[1]) * (c[0] - b[0])) > 1e-12:
             out.append(poly[k])
     return out
+
+
+def free_walls(grid: Grid, labels: np.ndarray) -> list[tuple[tuple[float, float], tuple[float, float]]]:
+    """Stretches of wall (runs of wall edges at least MIN_FREE_WALL long) that bound no
+    room: what a partial scan — a walk past rooms it never closed — shows of its walls."""
+    nx, ny = labels.shape
+    segments = []
+
+    def room_beside(cells) -> bool:
+        return any(0 <= i < nx and 0 <= j < ny and labels[i, j] >= 0 for i, j in cells)
+
+    for walls, lines, other, is_x in ((grid.wall_x, grid.xs, grid.ys, True), (grid.wall_y, grid.ys, grid.xs, False)):
+        for k, c in enumerate(lines):
+            free = np.array([walls[k, m] and not room_beside([(k - 1, m), (k, m)] if is_x else [(m, k - 1), (m, k)])
+                             for m in range(walls.shape[1])], bool)
+            edges = np.diff(np.r_[0, free.astype(int), 0])
+            for m0, m1 in zip(np.flatnonzero(edges == 1), np.flatnonzero(edges == -1)):
+                if other[m1] - other[m0] >= MIN_FREE_WALL:
+                    a, b = (c, other[m0]), (c, other[m1])
+                    segments.append((a, b) if is_x else (a[::-1], b[::-1]))
+    return [((float(a[0]), float(a[1])), (float(b[0]), float(b[1]))) for a, b in segments]
 
 
 def walls_of_rooms(loops, heights: list[float]) -> list[Wall]:

@@ -122,3 +122,21 @@ def test_rooms_from_the_method_are_closed_loops():
         area = abs(0.5 * sum(p[0] * q[1] - q[0] * p[1] for p, q in zip(room.polygon, np.roll(room.polygon, -1, 0))))
         assert area == pytest.approx(12.0, abs=0.2) or area == pytest.approx(9.0, abs=0.2)
         assert math.isfinite(area)
+
+
+def test_walls_that_bound_no_room_come_out_on_their_own():
+    """A partial scan closes no room: its stretches of wall are still walls (free_walls)."""
+    from model_runtime.geometric.rooms import free_walls
+
+    xs, ys = np.array([0.0, 2.0, 4.0]), np.array([0.0, 0.5, 3.0])
+    wall_x = np.zeros((3, 2), bool)
+    wall_x[0] = True  # x = 0, the whole 3 m
+    wall_y = np.zeros((3, 2), bool)
+    wall_y[2, 1] = True  # y = 3 from x = 2 to 4
+    wall_y[1, 0] = True  # y = 0.5 from x = 0 to 2
+    grid = Grid(xs, ys, wall_x, wall_y)
+    no_rooms = np.full((2, 2), -1)
+    segments = sorted(free_walls(grid, no_rooms))
+    assert segments == [((0.0, 0.0), (0.0, 3.0)), ((0.0, 0.5), (2.0, 0.5)), ((2.0, 3.0), (4.0, 3.0))]
+    in_a_room = np.array([[0, -1], [-1, -1]])  # the cell beside x = 0 (lower part) and y = 0.5 is a room
+    assert ((0.0, 0.5), (2.0, 0.5)) not in free_walls(grid, in_a_room)
