@@ -10,7 +10,8 @@
 
 Any entity the points do not support, or whose refined form the validator refuses,
 keeps its predicted values (with a low confidence). numpy only: it runs in Blender;
-open3d, where installed, proposes the wall planes (see fitting.propose_offset).
+with `use_open3d`, open3d's RANSAC proposes the wall planes (fitting.propose_offset),
+and the answers are the same.
 """
 
 from __future__ import annotations
@@ -28,7 +29,7 @@ from .walls import (NO_SUPPORT, WallSupport, consistent_directions, fit_wall, ma
                     separate_partition_faces, surface_coverage)
 
 CONFIDENCE_KEY = "confidence"
-RESIDUAL_SCALE = 0.02  # m: a fit residual of this much halves nothing; three times it leaves a third
+RESIDUAL_SCALE = 0.02  # m: a wall's confidence is its coverage × exp(-½ (fit RMS / this)²): 0.61 at 2 cm
 MAX_MOVE = 0.6  # m: a refined corner further than this from the prediction is not trusted
 
 
@@ -78,12 +79,11 @@ def refine_scene(scene: Scene, xyz: np.ndarray, options: RefineOptions | None = 
         if wall is None or not chosen(o) and not _moved(scene.wall_by_id().get(o.wall0_id), wall):
             openings.append(o)
             continue
-        behind = by_id.get(o.wall1_id) if isinstance(o, Door) else None
-        density = _density(wall, sup_by_id[wall.id])
-        fit = fit_opening(grid, o, wall, behind, density)
         if not chosen(o):  # carried along by its refined wall; its own confidence still holds
             openings.append(_follow_wall(o, scene.wall_by_id()[o.wall0_id], wall))
             continue
+        behind = by_id.get(o.wall1_id) if isinstance(o, Door) else None
+        fit = fit_opening(grid, o, wall, behind, _density(wall, sup_by_id[wall.id]))
         if fit.edges_found < 2:
             fit_o = _follow_wall(o, scene.wall_by_id()[o.wall0_id], wall)  # moved with its wall, shape kept
             openings.append(with_confidence(fit_o, 0.25 * fit.edges_found * fit.emptiness))
