@@ -42,7 +42,7 @@ def random_small_weights(path: Path) -> Path:
 def decoder_at_length(backend: Backend, cloud: np.ndarray, lines: list[codec.Line]) -> float:
     """Seconds to run the decoder over `lines` one step at a time, as greedy decoding does."""
     from model_runtime.model.features import voxel_input
-    from model_runtime.runtime.decode import line_values
+    from model_runtime.runtime.decode import line_values, next_line
 
     prepared = preprocess(cloud, voxel_size=backend.voxel_size)
     memory = backend.encode(voxel_input(prepared.cloud.xyz, backend.voxel_size))
@@ -52,9 +52,7 @@ def decoder_at_length(backend: Backend, cloud: np.ndarray, lines: list[codec.Lin
         state = model.start(memory)
         for line in lines:
             hidden = model.step(state, line.command, line_values(line))
-            model.command_logits(hidden)
-            if line.command in codec.PARAMS:
-                model.parameters(line.command, hidden)
+            next_line(model.command_logits(hidden), lambda c, j, cell: model.head(c, j, cell, hidden))
     else:
         import torch
 

@@ -27,7 +27,7 @@ DEFAULT_WEIGHTS = Path(__file__).parent / "weights" / "scenescript_small.npz"
 BACKENDS = ("numpy", "torch")
 STAGES = ("read", "preprocess", "encoder", "decoder", "postprocess", "refine", "geometric")
 METHODS = ("network", "geometric", "hybrid")  # see model_runtime.geometric and model_runtime.hybrid
-DEFAULT_METHOD = "network"
+DEFAULT_METHOD = "hybrid"  # the best of the three on average in bench_methods (README)
 SCENE_POINTS = "semidense_points.csv.gz"  # the dataset's scan inside a scene folder
 SCENE_SCRIPT = "ase_scene_language.txt"  # its ground truth: never a scan
 

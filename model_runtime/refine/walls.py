@@ -12,7 +12,7 @@ from dataclasses import dataclass, replace
 import numpy as np
 
 from ..language import Wall
-from .fitting import INLIER, LineFit, candidate_offsets, fit_line, histogram_peaks, propose_offset
+from .fitting import INLIER, MIN_SCALE, LineFit, candidate_offsets, fit_line, histogram_peaks, propose_offset
 from .grid import PointGrid
 
 PRE_SNAP = math.radians(6.0)  # a predicted direction this close to the main axes is searched along them
@@ -25,6 +25,7 @@ BESIDE = 0.6  # m: floor and ceiling are read this far either side of a wall
 PARTITION = (0.06, 0.32)  # m: two parallel faces this far apart can be the two sides of one partition
 COLLAPSED = 0.03  # m: two walls fitted this close to each other were fitted to one face
 COVERAGE_CELL = 0.2  # m: cells of a wall's surface counted as seen or not
+MAX_FIT_POINTS = 1500
 
 
 @dataclass
@@ -119,18 +120,24 @@ def fit_wall(grid: PointGrid, wall: Wall, *, band: float, min_points: int, axis:
 
 
 def _fit_from(xyz: np.ndarray, along: np.ndarray, point: np.ndarray, direction: np.ndarray, min_points: int) -> WallSupport:
-    """Two rounds of robust line fitting, each on the points close to the line before."""
+    """Two rounds of robust line fitting, each on the points close to the line before
+    (at most MAX_FIT_POINTS of them, evenly spread: a line needs no more, and a dense
+    scan's long wall has tens of thousands)."""
     fit = None
     for _ in range(2):
         normal = np.array([-direction[1], direction[0]])
-        near = along & (np.abs((xyz[:, :2] - point) @ normal) < INLIER)
-        if np.count_nonzero(near) < min_points:
+        near = np.flatnonzero(along & (np.abs((xyz[:, :2] - point) @ normal) < INLIER))
+        if len(near) < min_points:
             return NO_SUPPORT
-        fit = fit_line(xyz[near, :2], point, direction)
-        if fit is None or len(fit.inliers) < min_points:
+        stride = -(-len(near) // MAX_FIT_POINTS)  # ceiling division
+        fit = fit_line(xyz[near[::stride], :2], point, direction)
+        if fit is None:
             return NO_SUPPORT
         point, direction = fit.point, fit.direction
-    keep = np.flatnonzero(near)[fit.inliers]
+    residual = np.abs(fit.offset(xyz[near, :2]))
+    keep = near[residual < max(3.0 * fit.rms, 2.0 * MIN_SCALE)]  # the inliers among all the near points
+    if len(keep) < min_points:
+        return NO_SUPPORT
     return WallSupport(fit, xyz[keep, :2], xyz[keep, 2])
 
 
