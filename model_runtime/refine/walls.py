@@ -103,6 +103,8 @@ def fit_wall(grid: PointGrid, wall: Wall, *, band: float, min_points: int, axis:
         nearest = min(offsets, key=lambda o: abs(o - proposal))
         if abs(nearest - proposal) < INLIER:
             offsets = [nearest, *(o for o in offsets if o != nearest)]
+    local = along & (np.abs(d) < band + 0.1)  # the fits below never reach farther out
+    xyz, along = xyz[local], along[local]
     best, best_score = NO_SUPPORT, -1.0
     for offset in offsets:  # each candidate surface fitted; the one covering the wall best, nearer preferred
         support = _fit_from(xyz, along, a + offset * n, u, min_points)
