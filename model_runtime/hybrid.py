@@ -6,9 +6,11 @@ Both scenes have been fitted to the same points, so every wall carries a confide
 *support* is the sum over its walls of length × (confidence − DOUBT): a wall the
 points show well adds its length, a wall the points contradict (confidence below
 DOUBT: little or nothing of it was scanned) takes length away, so neither inventing
-walls nor leaving real ones out pays. The geometric scene is taken when its support
-exceeds the network's by MARGIN (a share of the larger); otherwise the network's
-scene stands, with its own confidences telling the user which entities to check.
+walls nor leaving real ones out pays. The geometric scene is taken when it has walls
+and its support exceeds the network's by MARGIN (a share of the larger); otherwise
+the network's scene stands, with its own confidences telling the user which entities
+to check (an empty answer is no answer: a walk that closed no room still gets the
+network's reading of it, marked as doubtful).
 numpy only.
 """
 
@@ -34,7 +36,7 @@ def support(scene: Scene) -> float:
 def choose(network: Scene, geometric: Scene) -> tuple[Scene, dict]:
     """(the chosen scene, {"chosen": "network" | "geometric", "support": {...}})."""
     s_net, s_geo = support(network), support(geometric)
-    take_geometric = s_geo > s_net + MARGIN * max(abs(s_net), abs(s_geo), 1e-9)
+    take_geometric = bool(geometric.walls) and s_geo > s_net + MARGIN * max(abs(s_net), abs(s_geo), 1e-9)
     return (geometric if take_geometric else network), {
         "chosen": "geometric" if take_geometric else "network",
         "support": {"network": round(s_net, 3), "geometric": round(s_geo, 3)}}

@@ -111,6 +111,7 @@ def test_hybrid_keeps_the_network_unless_the_points_clearly_support_the_other():
     chosen, info = choose(nearly, good)  # within the margin: the network's scene stands
     assert chosen is nearly and info["chosen"] == "network"
     assert choose(Scene(), Scene())[1]["chosen"] == "network"
+    assert choose(invented, Scene())[0] is invented  # nothing found is no better answer
 
 
 def test_rooms_from_the_method_are_closed_loops():
