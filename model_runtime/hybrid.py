@@ -16,8 +16,11 @@ numpy only.
 
 from __future__ import annotations
 
+from dataclasses import replace
+
 from . import geometry
-from .language import Scene
+from .geometric.openings import without_overlaps
+from .language import Door, Scene
 from .refine import confidence
 
 DOUBT = 0.25
@@ -37,6 +40,17 @@ def choose(network: Scene, geometric: Scene) -> tuple[Scene, dict]:
     """(the chosen scene, {"chosen": "network" | "geometric", "support": {...}})."""
     s_net, s_geo = support(network), support(geometric)
     take_geometric = bool(geometric.walls) and s_geo > s_net + MARGIN * max(abs(s_net), abs(s_geo), 1e-9)
-    return (geometric if take_geometric else network), {
+    chosen = geometric if take_geometric else _with_openings_of(network, geometric)
+    return chosen, {
         "chosen": "geometric" if take_geometric else "network",
         "support": {"network": round(s_net, 3), "geometric": round(s_geo, 3)}}
+
+
+def _with_openings_of(network: Scene, geometric: Scene) -> Scene:
+    """The network's walls with the geometric method's doors and windows on them."""
+    if not geometric.openings:
+        return network
+    moved = [geometry.attach_opening(replace(o, wall0_id=-1, wall1_id=-1), network.walls) for o in geometric.openings]
+    moved = [o for o in moved if o is not None]
+    return without_overlaps(Scene(walls=list(network.walls), doors=[o for o in moved if isinstance(o, Door)],
+                                  windows=[o for o in moved if not isinstance(o, Door)], bboxes=list(network.bboxes)))

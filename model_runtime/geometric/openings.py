@@ -59,7 +59,7 @@ def find_openings(scene: Scene, xyz: np.ndarray) -> Scene:
             openings.append(with_confidence(fit.opening, 0.25 * fit.edges_found * fit.emptiness))
     found = Scene(walls=list(scene.walls), doors=[o for o in openings if isinstance(o, Door)],
                   windows=[o for o in openings if isinstance(o, Window)], bboxes=list(scene.bboxes))
-    return _without_overlaps(found)
+    return without_overlaps(found)
 
 
 def _face(grid: PointGrid, wall: Wall):
@@ -166,7 +166,7 @@ def _density(grid: PointGrid, wall: Wall) -> float:
     return np.count_nonzero(np.abs(d) < FACE_BAND) / max(length * wall.height, 1e-6)
 
 
-def _without_overlaps(scene: Scene) -> Scene:
+def without_overlaps(scene: Scene) -> Scene:
     """Openings the validator refuses (overlapping an earlier one on a wall) are left out."""
     from dataclasses import replace
 

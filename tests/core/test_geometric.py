@@ -141,3 +141,17 @@ def test_walls_that_bound_no_room_come_out_on_their_own():
     assert segments == [((0.0, 0.0), (0.0, 3.0)), ((0.0, 0.5), (2.0, 0.5)), ((2.0, 3.0), (4.0, 3.0))]
     in_a_room = np.array([[0, -1], [-1, -1]])  # the cell beside x = 0 (lower part) and y = 0.5 is a room
     assert ((0.0, 0.5), (2.0, 0.5)) not in free_walls(grid, in_a_room)
+
+
+def test_hybrid_puts_the_geometric_openings_on_the_networks_walls():
+    from model_runtime.language import Window
+
+    network = Scene(walls=[_wall(0, (0, 0), (4, 0), 0.9), _wall(1, (4, 0), (4, 3), 0.9)],
+                    windows=[Window(2000, 1, -1, (4.0, 2.9, 1.5), 0.3, 0.3)])  # the network's, off the hole
+    found = Scene(walls=[_wall(5, (0, 0.01), (4, 0.01), 0.5)],
+                  windows=[Window(2000, 5, -1, (2.0, 0.01, 1.4), 1.2, 1.0), Window(2001, 5, -1, (9.0, 9.0, 1.4), 1.0, 1.0)])
+    chosen, info = choose(network, found)
+    assert info["chosen"] == "network" and [w.id for w in chosen.walls] == [0, 1]
+    assert len(chosen.windows) == 1 and chosen.windows[0].wall0_id == 0  # on the network's wall; the stray one is left out
+    assert chosen.windows[0].position == (2.0, 0.01, 1.4)
+    assert choose(network, Scene(walls=found.walls))[0].windows == network.windows  # none found: the network's stay
