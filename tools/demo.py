@@ -2,8 +2,10 @@
 
 examples/apartment/ holds a scan made by the project's generator (semidense_points.csv.gz,
 the dataset's format) and its ground-truth scene script. The demo reconstructs the scan
-with the shipped weights through the same command line a user runs — the network writes
-the script, which is built into an editable Blender room — and writes the script, a
+with the shipped weights through the same command line a user runs — by the default
+method (hybrid: the network's layout or the geometric one, whichever the scan supports
+better; --method picks another), the script is written and built into an editable
+Blender room — and writes the script, a
 .blend (room and scan), a .glb (cut-outs applied) and a preview picture. It prints the
 time of each stage and the layout F1 of the reconstruction against the ground truth.
 
