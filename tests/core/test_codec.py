@@ -1,6 +1,5 @@
 """The line codec: every entity survives encode → decode, and the order is canonical."""
 
-import math
 
 import numpy as np
 import pytest

@@ -6,7 +6,6 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from model_runtime import language
 from model_runtime.dataset import SceneError, SceneFolder, iter_scenes
 from model_runtime.synth import generate_scene, write_scene
 
