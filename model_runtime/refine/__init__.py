@@ -23,7 +23,7 @@ import numpy as np
 
 from .. import geometry
 from ..language import Door, Scene, Wall, validate
-from .openings import fit_opening
+from .openings import fit_opening, wall_axes
 from .grid import PointGrid
 from .walls import (NO_SUPPORT, WallSupport, consistent_directions, fit_wall, main_axis, refine_walls,
                     separate_partition_faces, surface_coverage)
@@ -159,17 +159,11 @@ def _moved(old: Wall | None, new: Wall) -> bool:
 
 def _follow_wall(opening, old: Wall, new: Wall):
     """An opening carried along when its wall moved: same place along the wall, on its new line."""
-    a0, u0, n0 = _axes(old)
-    a1, u1, n1 = _axes(new)
+    a0, u0, n0 = wall_axes(old)
+    a1, u1, n1 = wall_axes(new)
     rel = np.array(opening.position[:2]) - a0
     xy = a1 + (rel @ u0) * u1 + (rel @ n0) * n1
     return replace(opening, position=(float(xy[0]), float(xy[1]), opening.position[2]))
-
-
-def _axes(wall: Wall):
-    a, b = np.array(wall.a[:2], float), np.array(wall.b[:2], float)
-    u = (b - a) / max(float(np.linalg.norm(b - a)), 1e-9)
-    return a, u, np.array([-u[1], u[0]])
 
 
 def _density(wall: Wall, support: WallSupport) -> float:
@@ -182,7 +176,7 @@ def _wall_confidence(wall: Wall, support: WallSupport, openings) -> float:
     """Share of the wall's surface (less its openings) with points on it, times how tight the fit is."""
     if support.fit is None:
         return 0.0
-    a, u, _ = _axes(wall)
+    a, u, _ = wall_axes(wall)
     holes = [(float((np.array(o.position[:2]) - a) @ u), o.position[2], o.width, o.height) for o in openings]
     coverage = surface_coverage(support, a, geometry.wall_vector(wall)[1], geometry.wall_base(wall), wall.height, holes)
     return float(coverage * math.exp(-0.5 * (support.fit.rms / RESIDUAL_SCALE) ** 2))

@@ -42,7 +42,8 @@ def _run(values: np.ndarray, centre: float, width: float, bin_size: float) -> tu
     return run
 
 
-def _axes(wall: Wall):
+def wall_axes(wall: Wall):
+    """(first corner, unit direction a→b, unit normal to its left), in the floor plan."""
     a, b = np.array(wall.a[:2], float), np.array(wall.b[:2], float)
     u = (b - a) / max(float(np.linalg.norm(b - a)), 1e-9)
     return a, u, np.array([-u[1], u[0]])
@@ -56,7 +57,7 @@ def fit_opening(grid: PointGrid, opening: Opening, wall: Wall, behind: Wall | No
     FACE_BAND of it: a glazing frame set into the reveal, or an open door leaf, stands
     inside the hole but off the faces. Where both faces of a door show the hole, the
     wider reading is the hole (what stands in a hole only ever narrows it)."""
-    a, u, n = _axes(wall)
+    a, u, n = wall_axes(wall)
     centre = np.array(opening.position[:2], float)
     reach = opening.width / 2 + SEARCH
     xyz = grid.xyz[grid.near_segment(centre - u * reach, centre + u * reach, 0.4)]

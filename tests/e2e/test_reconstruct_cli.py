@@ -77,11 +77,17 @@ def test_the_torch_backend_writes_the_same_room(files, tmp_path):
         assert max(abs(x - y) for x, y in zip((*a.a, *a.b), (*b.a, *b.b))) < 1e-3
 
 
-def test_no_refine_writes_the_network_geometry_unscored_in_each_process(files, tmp_path):
+def _two_scans(files, tmp_path):
+    """A folder of two copies of the room scan, for the tests that run --jobs 2."""
     scans = tmp_path / "scans"
     scans.mkdir()
     for name in ("a.ply", "b.ply"):
         (scans / name).write_bytes((files / "scans" / "room.ply").read_bytes())
+    return scans
+
+
+def test_no_refine_writes_the_network_geometry_unscored_in_each_process(files, tmp_path):
+    scans = _two_scans(files, tmp_path)
     out = tmp_path / "rooms"
     result = run_cli(scans, "-o", out, "--jobs", "2", "--method", "network", "--no-refine", "--weights", files / "walls.npz")
     assert result.returncode == 0, result.stderr
@@ -159,10 +165,7 @@ def test_hybrid_says_which_scene_it_took(files, tmp_path):
 
 
 def test_the_method_is_passed_on_to_each_process(files, tmp_path):
-    scans = tmp_path / "scans"
-    scans.mkdir()
-    for name in ("a.ply", "b.ply"):
-        (scans / name).write_bytes((files / "scans" / "room.ply").read_bytes())
+    scans = _two_scans(files, tmp_path)
     out = tmp_path / "rooms"
     result = run_cli(scans, "-o", out, "--jobs", "2", "--method", "geometric", "--weights", tmp_path / "missing.npz")
     assert result.returncode == 0, result.stderr
