@@ -32,6 +32,7 @@ from ..refine import RefineOptions, confidence, refine_scene
 from ..refine.grid import within_extent
 from .directions import from_oblique, to_oblique, wall_normals
 from .openings import find_openings
+from .partitions import separate_shared_lines
 from .rooms import ceiling_map, face_lines, free_walls, room_cells, room_loops, wall_edges, walls_of_rooms
 
 
@@ -60,6 +61,8 @@ def reconstruct(xyz: np.ndarray) -> tuple[Scene, GeometricReport]:
     grid = wall_edges(oblique, xs, ys, ceiling)
     labels = room_cells(grid)
     loops = room_loops(grid, labels)
+    flat = (xyz[:, 2] < 0.08) | (xyz[:, 2] > ceiling - 0.08)  # floor and ceiling: they run up to each room's own faces
+    loops = separate_shared_lines(loops, oblique[flat, :2])
     report.rooms = len(loops)
     heights = _room_heights(oblique, ceiling, grid.xs, grid.ys, labels)
     loops = [[tuple(p) for p in from_oblique(np.array(loop), normals)] for loop in loops]

@@ -37,6 +37,7 @@ PARTITION_MAX = 0.32  # m: a cell this thin between two walls is the inside of a
 GAP_FILL = 1.0  # m: an open stretch of a line this short between two walls is filled
 MIN_ROOM_AREA = 1.5  # m²
 MIN_FREE_WALL = 1.0  # m
+MIN_EDGE = 0.25  # m: a room's boundary step shorter than this is a reveal or a frame, not a wall
 
 
 @dataclass
@@ -237,7 +238,9 @@ def room_loops(grid: Grid, labels: np.ndarray) -> list[list[tuple[float, float]]
             if _area(coords) > _area(best):
                 best = coords
         if len(best) >= 3:
-            loops.append(_corners_only(best))
+            loop = _without_steps(_corners_only(best))
+            if len(loop) >= 3:
+                loops.append(loop)
     return loops
 
 
@@ -256,6 +259,51 @@ def _corners_only(poly):
         a, b, c = np.array(poly[k - 1]), np.array(poly[k]), np.array(poly[(k + 1) % n])
         if abs((b[0] - a[0]) * (c[1] - b[1]) - (b[1] - a[1]) * (c[0] - b[0])) > 1e-12:
             out.append(poly[k])
+    return out
+
+
+def _without_steps(loop, min_edge: float = MIN_EDGE):
+    """The loop without its short steps: the boundary jogs a few centimetres at a window's
+    reveal, a door frame or a shelf's face near the ceiling, and each jog would be a
+    wall. An axis-aligned loop's shortest edge lies between two parallel edges: where
+    both run the same way (a step) the shorter one moves onto the longer one's line;
+    where they run back (a spike) the spike is cut back to its shorter side."""
+    loop = [np.array(p, float) for p in loop]
+    while len(loop) >= 4:
+        n = len(loop)
+        lengths = [float(np.abs(loop[(k + 1) % n] - loop[k]).sum()) for k in range(n)]
+        k = int(np.argmin(lengths))
+        if lengths[k] >= min_edge:
+            break
+        prev, a, b, nxt = loop[k - 1], loop[k], loop[(k + 1) % n], loop[(k + 2) % n]
+        d_prev, d_next = a - prev, nxt - b
+        axis = 0 if abs(d_prev[0]) > abs(d_prev[1]) else 1  # the axis the two neighbours run along
+        across = 1 - axis
+        if d_prev[axis] * d_next[axis] > 0:  # a step: one line for both neighbours
+            if lengths[k - 1] >= lengths[(k + 1) % n]:
+                b[across] = nxt[across] = a[across]
+            else:
+                a[across] = prev[across] = b[across]
+        else:  # a spike: cut back to where its shorter side ends
+            depth = min(abs(d_prev[axis]), abs(d_next[axis]))
+            back = np.sign(d_prev[axis])
+            a[axis] -= back * depth
+            b[axis] -= back * depth
+        cleaned = _corners_only([tuple(p) for p in _distinct(loop)])
+        if len(cleaned) == len(loop):  # nothing merged (should not happen): stop rather than loop forever
+            break
+        loop = [np.array(p, float) for p in cleaned]
+    return [(float(p[0]), float(p[1])) for p in loop]
+
+
+def _distinct(loop):
+    """The loop without repeated consecutive points."""
+    out = []
+    for p in loop:
+        if not out or np.abs(p - out[-1]).sum() > 1e-9:
+            out.append(p)
+    if len(out) > 1 and np.abs(out[0] - out[-1]).sum() <= 1e-9:
+        out.pop()
     return out
 
 
