@@ -31,6 +31,7 @@ FREE_WALL_CONFIDENCE = 0.3  # a wall of no room is kept only if the points cover
 from ..refine import RefineOptions, confidence, refine_scene
 from ..refine.grid import within_extent
 from .directions import from_oblique, to_oblique, wall_normals
+from .corners import cut_corners
 from .openings import find_openings
 from .partitions import separate_shared_lines
 from .rooms import ceiling_map, face_lines, free_walls, room_cells, room_loops, wall_edges, walls_of_rooms
@@ -63,6 +64,8 @@ def reconstruct(xyz: np.ndarray) -> tuple[Scene, GeometricReport]:
     loops = room_loops(grid, labels)
     flat = (xyz[:, 2] < 0.08) | (xyz[:, 2] > ceiling - 0.08)  # floor and ceiling: they run up to each room's own faces
     loops = separate_shared_lines(loops, oblique[flat, :2])
+    top = (xyz[:, 2] > ceiling - 0.7) & (xyz[:, 2] < ceiling - 0.06)  # walls reach up there; furniture rarely
+    loops = cut_corners(loops, oblique[top, :2])
     report.rooms = len(loops)
     heights = _room_heights(oblique, ceiling, grid.xs, grid.ys, labels)
     loops = [[tuple(p) for p in from_oblique(np.array(loop), normals)] for loop in loops]

@@ -30,6 +30,9 @@ WINDOW_MIN_HEIGHT = 0.35  # m
 FRAMED = 0.4  # share of the ring of cells around a window's hole that must have points
 SHADOW = 0.5  # a hole whose cells are this often covered by points in front of the wall is hidden, not open
 FRONT = (0.05, 1.2)  # m in front of the face (into the room) that can hide it
+REVEAL_DEPTH = (0.03, 0.35)  # m behind the face: where an opening's reveal (its faces through the wall) lies
+REVEAL_EDGE = 0.06  # m: a reveal's points lie this close to the hole's edges
+REVEAL_MIN = 8  # points
 
 
 def find_openings(scene: Scene, xyz: np.ndarray) -> Scene:
@@ -111,9 +114,29 @@ def _holes(grid: PointGrid, wall: Wall) -> list[tuple[str, tuple[float, float, f
         z0 = float(np.median([spans[k][0] for k in range(k0, k1)])) * cell
         z1 = float(np.median([spans[k][1] for k in range(k0, k1)])) * cell
         i0, i1 = int(z0 / cell), max(int(z1 / cell), int(z0 / cell) + 1)
-        if hidden[k0:k1, i0:i1].mean() < SHADOW and _framed(occupied, k0, k1, i0, i1):
-            holes.append(("window", (k0 * cell, k1 * cell, base + z0, base + z1)))
+        box = (k0 * cell, k1 * cell, base + z0, base + z1)
+        if hidden[k0:k1, i0:i1].mean() < SHADOW and _framed(occupied, k0, k1, i0, i1) and _revealed(s, z, d, *box):
+            holes.append(("window", box))
     return holes
+
+
+def _revealed(s, z, d, s0: float, s1: float, z0: float, z1: float) -> bool:
+    """Whether the hole goes through the wall: a window's reveal (jambs, sill, head, the
+    frame set into it) shows behind the face along the hole's edges. A hole that is only
+    a stretch the scan missed has nothing behind it, or — on a partition — the other
+    face, evenly, not along the edges."""
+    behind = (d < -REVEAL_DEPTH[0]) & (d > -REVEAL_DEPTH[1])
+    inside = behind & (s > s0 - REVEAL_EDGE) & (s < s1 + REVEAL_EDGE) & (z > z0 - REVEAL_EDGE) & (z < z1 + REVEAL_EDGE)
+    centre = inside & (s > s0 + 2 * REVEAL_EDGE) & (s < s1 - 2 * REVEAL_EDGE) \
+        & (z > z0 + 2 * REVEAL_EDGE) & (z < z1 - 2 * REVEAL_EDGE)
+    edge = inside & ~centre
+    area_edge = (s1 - s0 + 2 * REVEAL_EDGE) * (z1 - z0 + 2 * REVEAL_EDGE) \
+        - max(s1 - s0 - 4 * REVEAL_EDGE, 0.0) * max(z1 - z0 - 4 * REVEAL_EDGE, 0.0)
+    area_centre = max(s1 - s0 - 4 * REVEAL_EDGE, 0.0) * max(z1 - z0 - 4 * REVEAL_EDGE, 0.0)
+    n_edge, n_centre = np.count_nonzero(edge), np.count_nonzero(centre)
+    if n_edge < REVEAL_MIN:
+        return False
+    return area_centre == 0.0 or n_edge / area_edge >= 2.0 * n_centre / area_centre
 
 
 def _framed(occupied: np.ndarray, k0: int, k1: int, i0: int, i1: int) -> bool:
