@@ -25,9 +25,20 @@ def _face(rng, a, b, z0, z1, step=0.02, holes=()):
     return np.c_[xy, z[keep]] + rng.normal(0, 0.003, (keep.sum(), 3))
 
 
-def _two_rooms(rng):
+def _window_reveal(rng, x0, x1, z0, z1, depth=0.2, step=0.02):
+    """The faces of a window's hole through the south wall (y = 0 … -depth): sill, head, jambs."""
+    d = np.arange(0.0, depth, step)
+    s, dd = (g.ravel() for g in np.meshgrid(np.arange(x0, x1, step), d))
+    z, dz = (g.ravel() for g in np.meshgrid(np.arange(z0, z1, step), d))
+    parts = [np.c_[s, -dd, np.full(len(s), zz)] for zz in (z0, z1)] + [np.c_[np.full(len(z), xx), -dz, z] for xx in (x0, x1)]
+    return np.concatenate(parts) + rng.normal(0, 0.003, (sum(len(p) for p in parts), 3))
+
+
+def _two_rooms(rng, reveal=True):
     """Rooms 4 × 3 m and 3 × 3 m side by side, a 0.15 m partition at x = 4…4.15 with a
-    0.9 m door, a 1.2 × 1.0 m window in the first room's south wall; ceiling 2.6 m."""
+    0.9 m door, a 1.2 × 1.0 m window in the first room's south wall (with its reveal
+    through the wall, unless `reveal` is False: then it is only a patch the scan
+    missed); ceiling 2.6 m."""
     h = 2.6
     parts = []
     door = (1.0, 1.9, -1.0, 2.05)
@@ -48,6 +59,8 @@ def _two_rooms(rng):
         gx, gy = (g.ravel() for g in np.meshgrid(np.arange(x0 + 0.05, x1 - 0.05, 0.06), np.arange(y0 + 0.05, y1 - 0.05, 0.06)))
         for z in (0.0, h):
             parts.append(np.c_[gx, gy, np.full(len(gx), z)])
+    if reveal:
+        parts.append(_window_reveal(rng, 1.4, 2.6, 0.9, 1.9))
     return np.concatenate(parts)
 
 
@@ -66,6 +79,12 @@ def test_two_rooms_with_a_partition_a_door_through_both_walls_and_a_window():
     assert len(scene.windows) == 1
     window = scene.windows[0]
     assert window.width == pytest.approx(1.2, abs=0.04) and window.height == pytest.approx(1.0, abs=0.04)
+
+
+def test_a_hole_with_nothing_behind_it_is_no_window():
+    scene, _ = reconstruct(_two_rooms(np.random.default_rng(0), reveal=False))
+    assert len(scene.walls) == 8 and len(scene.doors) == 1
+    assert scene.windows == []  # a stretch of wall the scan missed, not an opening
 
 
 def test_a_synthetic_apartment_gets_most_walls_exactly():
@@ -155,3 +174,45 @@ def test_hybrid_puts_the_geometric_openings_on_the_networks_walls():
     assert len(chosen.windows) == 1 and chosen.windows[0].wall0_id == 0  # on the network's wall; the stray one is left out
     assert chosen.windows[0].position == (2.0, 0.01, 1.4)
     assert choose(network, Scene(walls=found.walls))[0].windows == network.windows  # none found: the network's stay
+
+
+def test_a_rooms_boundary_loses_its_few_centimetre_steps():
+    from model_runtime.geometric.rooms import _without_steps
+    # A 4 × 3 room whose south side steps 5 cm out at a window reveal, and whose east side
+    # has a 4 cm wide spike (a door frame's line).
+    loop = [(0, 0), (1, 0), (1, -0.05), (2, -0.05), (2, 0), (4, 0), (4, 1), (4.3, 1), (4.3, 1.04), (4, 1.04), (4, 3), (0, 3)]
+    assert sorted(_without_steps(loop)) == [(0, 0), (0, 3), (4, 0), (4, 3)]
+    assert _without_steps([(0, 0), (4, 0), (4, 0.3), (5, 0.3), (5, 3), (0, 3)]) == [(0, 0), (4, 0), (4, 0.3), (5, 0.3), (5, 3), (0, 3)]
+
+
+def test_a_partition_seen_from_one_side_moves_the_other_room_onto_its_own_face():
+    from model_runtime.geometric.partitions import separate_shared_lines
+    rng = np.random.default_rng(3)
+    # Room 0: x 0…4, room 1: x 4.15…7 (its face at 4.15 unseen), so both loops stand on x = 4.
+    floor = np.r_[rng.uniform([0, 0], [4, 3], (4000, 2)), rng.uniform([4.15, 0], [7, 3], (3000, 2))]
+    loops = [[(0, 0), (4, 0), (4, 3), (0, 3)], [(4, 0), (7, 0), (7, 3), (4, 3)]]
+    moved = separate_shared_lines(loops, floor)
+    assert moved[0] == [tuple(map(float, p)) for p in loops[0]]
+    assert [round(x, 2) for x, _ in moved[1]] == [4.14, 7, 7, 4.14]  # within a 2 cm bin of 4.15
+    # Both faces seen: nothing moves.
+    both = np.r_[rng.uniform([0, 0], [4, 3], (4000, 2)), rng.uniform([4, 0], [7, 3], (3000, 2))]
+    assert separate_shared_lines(loops, both)[1] == [tuple(map(float, p)) for p in loops[1]]
+
+
+def test_a_corner_cut_by_a_diagonal_wall_is_cut():
+    from model_runtime.geometric.corners import cut_corners
+    rng = np.random.default_rng(4)
+    # A 5 × 4 room whose north-east corner is cut from (4, 4) to (5, 3.2): the walls' points
+    # near the ceiling stop there, and the diagonal's points run between.
+    def line(p, q, n):
+        t = rng.uniform(0, 1, (n, 1))
+        return np.array(p) + t * (np.array(q) - np.array(p)) + rng.normal(0, 0.005, (n, 2))
+    top = np.r_[line((0, 0), (5, 0), 500), line((5, 0), (5, 3.2), 320), line((5, 3.2), (4, 4), 130),
+                line((4, 4), (0, 4), 400), line((0, 4), (0, 0), 400)]
+    cut = cut_corners([[(0, 0), (5, 0), (5, 4), (0, 4)]], top)[0]
+    assert len(cut) == 5
+    assert np.allclose(sorted(cut), [(0, 0), (0, 4), (4, 4), (5, 0), (5, 3.2)], atol=0.03)
+    # A square corner (the walls' points run into it) stays square, whatever stands inside it.
+    square = np.r_[line((0, 0), (5, 0), 500), line((5, 0), (5, 4), 400), line((5, 4), (0, 4), 500),
+                   line((0, 4), (0, 0), 400), line((5, 3.2), (4, 4), 130)]
+    assert cut_corners([[(0, 0), (5, 0), (5, 4), (0, 4)]], square)[0] == [(0, 0), (5, 0), (5, 4), (0, 4)]
