@@ -1,16 +1,18 @@
-"""The hybrid method's rule: the network's layout, refined, unless the scan clearly
-supports the geometric reconstruction better.
+"""The hybrid method's rule: the geometric reconstruction, exact where the points are,
+unless the scan clearly supports the network's refined layout better.
 
 Both scenes have been fitted to the same points, so every wall carries a confidence
 (the share of its surface the scan covers, times how tight its fit is). A scene's
 *support* is the sum over its walls of length × (confidence − DOUBT): a wall the
 points show well adds its length, a wall the points contradict (confidence below
 DOUBT: little or nothing of it was scanned) takes length away, so neither inventing
-walls nor leaving real ones out pays. The geometric scene is taken when it has walls
-and its support exceeds the network's by MARGIN (a share of the larger); otherwise
-the network's scene stands, with its own confidences telling the user which entities
-to check (an empty answer is no answer: a walk that closed no room still gets the
-network's reading of it, marked as doubtful).
+walls nor leaving real ones out pays. The network's scene is taken when its support
+exceeds the geometric one's by MARGIN (a share of the larger), or when the geometric
+method found no walls — a walk that closed no room still gets the network's reading
+of it, its confidences telling the user which entities to check — and then carries
+the geometric method's doors and windows where they fit its walls (the network
+places few openings yet). Otherwise the geometric scene stands: where both explain
+the points equally, the one read from the points is the exact one.
 numpy only.
 """
 
@@ -39,7 +41,8 @@ def support(scene: Scene) -> float:
 def choose(network: Scene, geometric: Scene) -> tuple[Scene, dict]:
     """(the chosen scene, {"chosen": "network" | "geometric", "support": {...}})."""
     s_net, s_geo = support(network), support(geometric)
-    take_geometric = bool(geometric.walls) and s_geo > s_net + MARGIN * max(abs(s_net), abs(s_geo), 1e-9)
+    take_network = not geometric.walls or s_net > s_geo + MARGIN * max(abs(s_net), abs(s_geo), 1e-9)
+    take_geometric = not take_network
     chosen = geometric if take_geometric else _with_openings_of(network, geometric)
     return chosen, {
         "chosen": "geometric" if take_geometric else "network",

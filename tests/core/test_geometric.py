@@ -120,15 +120,17 @@ def _wall(i, a, b, conf):
     return Wall(i, (*a, 0.0), (*b, 0.0), 2.5, extra={"confidence": f"{conf:.2f}"})
 
 
-def test_hybrid_keeps_the_network_unless_the_points_clearly_support_the_other():
+def test_hybrid_keeps_the_geometric_scene_unless_the_points_clearly_support_the_network():
     good = Scene(walls=[_wall(0, (0, 0), (4, 0), 0.9), _wall(1, (4, 0), (4, 3), 0.9)])
     invented = Scene(walls=[*good.walls, _wall(2, (9, 9), (15, 9), 0.0)])  # 6 m the scan does not show
     assert support(invented) < support(good)
     chosen, info = choose(invented, good)
     assert chosen is good and info["chosen"] == "geometric"
     nearly = Scene(walls=[_wall(0, (0, 0), (4, 0), 0.88), _wall(1, (4, 0), (4, 3), 0.9)])
-    chosen, info = choose(nearly, good)  # within the margin: the network's scene stands
-    assert chosen is nearly and info["chosen"] == "network"
+    chosen, info = choose(good, nearly)  # within the margin: the geometric scene stands
+    assert chosen is nearly and info["chosen"] == "geometric"
+    chosen, info = choose(good, invented)  # the network's clearly better
+    assert chosen.walls == good.walls and info["chosen"] == "network"
     assert choose(Scene(), Scene())[1]["chosen"] == "network"
     assert choose(invented, Scene())[0] is invented  # nothing found is no better answer
 
