@@ -7,34 +7,43 @@ openings from the points alone.
                 cells they cut the plan into, free space, rooms, each room's loop of
                 walls (partitions come out as two parallel walls); a scan that closes
                 no room gives the stretches of wall it shows, each on its own
+      ──partitions──▶ a room standing on its neighbour's face of a partition seen
+                from one side moves onto its own face (where its floor begins)
+      ──corners──▶ square corners the points show cut by a diagonal wall are cut
       ──refine──▶ the same fitting the network's layout gets (model_runtime.refine):
-                exact wall lines, corners, base and top, confidences
+                exact wall lines, corners, confidences; each room's walls stand on
+                its floor and reach its ceiling, read over the whole room
       ──openings──▶ holes in each wall's faces: doors (from the floor) and windows,
                 a door through a partition as one door of both walls, fitted by refine's
                 hole finding
 
 It is exact where the points are, and knows nothing the points do not show: walls
-of two directions only (a third direction is missed), a wall seen from neither side
-is missing, and a hole in the points (glass, a missing patch) can read as a window.
+of two directions, and a third only as a cut corner; a wall seen from neither side
+is missing; a window is a hole whose reveal shows, so glass seen as a missing patch
+with no reveal is missed.
 numpy only: it runs in Blender.
 """
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 
 import numpy as np
 
 from ..language import Scene, Wall
-
-FREE_WALL_CONFIDENCE = 0.3  # a wall of no room is kept only if the points cover this much of it
 from ..refine import RefineOptions, confidence, refine_scene
+from ..refine.fitting import histogram_peaks
 from ..refine.grid import within_extent
-from .directions import from_oblique, to_oblique, wall_normals
+from ..refine.walls import floor_and_ceiling_peaks
 from .corners import cut_corners
+from .directions import from_oblique, to_oblique, wall_normals
 from .openings import find_openings
 from .partitions import separate_shared_lines
 from .rooms import ceiling_map, face_lines, free_walls, room_cells, room_loops, wall_edges, walls_of_rooms
+
+CEILING_ABOVE = 1.8  # m: no ceiling is lower
+CEILING_SHARE = 0.3  # of the strongest level above CEILING_ABOVE, for the highest to be the ceiling
+FREE_WALL_CONFIDENCE = 0.3  # a wall of no room is kept only if the points cover this much of it
 
 
 @dataclass
@@ -67,11 +76,11 @@ def reconstruct(xyz: np.ndarray) -> tuple[Scene, GeometricReport]:
     top = (xyz[:, 2] > ceiling - 0.7) & (xyz[:, 2] < ceiling - 0.06)  # walls reach up there; furniture rarely
     loops = cut_corners(loops, oblique[top, :2])
     report.rooms = len(loops)
-    heights = _room_heights(oblique, ceiling, grid.xs, grid.ys, labels)
+    levels = _room_levels(oblique, ceiling, grid.xs, grid.ys, labels)
     loops = [[tuple(p) for p in from_oblique(np.array(loop), normals)] for loop in loops]
     if np.linalg.det(normals) < 0:  # a mirroring map reverses the loops: keep them counter-clockwise
         loops = [loop[::-1] for loop in loops]
-    walls = walls_of_rooms(loops, heights)
+    walls = walls_of_rooms(loops, levels)
     if not walls:  # a partial scan (a walk that closed no room): the walls it shows, each on its own
         top = float(np.median(ceiling))
         for a, b in free_walls(grid, labels):
@@ -84,6 +93,10 @@ def reconstruct(xyz: np.ndarray) -> tuple[Scene, GeometricReport]:
         report.notes.append("no closed room found in the points: walls only")
     scene = Scene(walls=walls)
     scene, _ = refine_scene(scene, xyz, RefineOptions(band=0.08))
+    if loops:  # walls of rooms stand on the room's floor and reach its ceiling
+        level = {w.id: (w.a[2], w.height) for w in walls}
+        scene = Scene(walls=[replace(w, a=(*w.a[:2], level[w.id][0]), b=(*w.b[:2], level[w.id][0]), height=level[w.id][1])
+                             for w in scene.walls])
     if not loops:  # walls on their own must stand on their points: noise makes lines too
         scene = Scene(walls=[w for w in scene.walls if (confidence(w) or 0.0) >= FREE_WALL_CONFIDENCE])
         if not scene.walls:
@@ -93,15 +106,34 @@ def reconstruct(xyz: np.ndarray) -> tuple[Scene, GeometricReport]:
     return scene, report
 
 
-def _room_heights(xyz, ceiling, xs, ys, labels) -> list[float]:
-    """Each room's ceiling: the median ceiling height over its points."""
+def _room_levels(xyz, ceiling, xs, ys, labels) -> list[tuple[float, float]]:
+    """Each room's (floor, ceiling) heights: the strongest horizontal surfaces near the
+    canonical floor (z = 0) and near the median of its ceiling map. A room's walls stand
+    on its floor and reach its ceiling; read per room over its whole area, the levels
+    are surer than beside each wall, where furniture tops and a sparse wall's ragged
+    top mislead."""
     if labels.size == 0 or labels.max() < 0:
         return []
     i = np.clip(np.searchsorted(xs, xyz[:, 0]) - 1, 0, len(xs) - 2)
     j = np.clip(np.searchsorted(ys, xyz[:, 1]) - 1, 0, len(ys) - 2)
     room = labels[i, j]
-    heights = []
-    for r in range(int(labels.max()) + 1 if labels.size else 0):
-        values = ceiling[room == r]
-        heights.append(float(np.median(values)) if len(values) else 2.5)
-    return heights
+    levels = []
+    for r in range(int(labels.max()) + 1):
+        z = xyz[room == r, 2]
+        top = float(np.median(ceiling[room == r])) if len(z) else 2.5
+        floor, _ = floor_and_ceiling_peaks(z, 0.0, top, reach=0.15)
+        levels.append((floor if floor is not None else 0.0, _ceiling_level(z, top)))
+    return levels
+
+
+def _ceiling_level(z: np.ndarray, fallback: float) -> float:
+    """The highest horizontal surface that is a good share of the strongest one above
+    CEILING_ABOVE: a ceiling is a whole surface of points; a wardrobe's top beneath it
+    can be as strong where the ceiling was scanned sparsely, but is lower."""
+    high = z[z > CEILING_ABOVE]
+    peaks = histogram_peaks(high, CEILING_ABOVE, float(high.max()) + 0.05, 0.01, min_count=5) if len(high) else []
+    if not peaks:
+        return fallback
+    level = max(p for p, w in peaks if w >= CEILING_SHARE * peaks[0][1])
+    close = high[np.abs(high - level) < 0.015]  # sub-bin: the mean of the points in the peak's centimetres
+    return float(close.mean()) if len(close) else level

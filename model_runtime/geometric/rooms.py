@@ -328,11 +328,13 @@ def free_walls(grid: Grid, labels: np.ndarray) -> list[tuple[tuple[float, float]
     return [((float(a[0]), float(a[1])), (float(b[0]), float(b[1]))) for a, b in segments]
 
 
-def walls_of_rooms(loops, heights: list[float]) -> list[Wall]:
-    """One wall per boundary side, room after room, written along the loop (interior on the left)."""
+def walls_of_rooms(loops, levels: list[tuple[float, float]]) -> list[Wall]:
+    """One wall per boundary side, room after room, written along the loop (interior on
+    the left), from the room's floor to its ceiling (levels: (floor, ceiling) per room)."""
     walls: list[Wall] = []
-    for loop, height in zip(loops, heights):
+    for loop, (floor, ceiling) in zip(loops, levels):
         for k in range(len(loop)):
             a, b = loop[k], loop[(k + 1) % len(loop)]
-            walls.append(Wall(id=len(walls), a=(a[0], a[1], 0.0), b=(b[0], b[1], 0.0), height=float(height)))
+            walls.append(Wall(id=len(walls), a=(a[0], a[1], float(floor)), b=(b[0], b[1], float(floor)),
+                              height=float(ceiling - floor)))
     return walls
