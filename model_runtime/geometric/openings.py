@@ -4,7 +4,9 @@ Each wall's face points (within FACE_BAND of its fitted line) are binned into an
 image along the wall × up. A door is a run of columns empty from the floor to at
 least DOOR_MIN_TOP; a window a run of columns empty over a stretch with wall below
 and above it. A hole that something in front of the wall explains (furniture hides
-the wall behind it) is no opening. Each candidate is then fitted exactly as the
+the wall behind it) is no opening, nor is one whose reveal does not show behind the
+face (a stretch of wall the scan missed goes nowhere; a real opening goes through
+the wall, and its jambs, head and sill are seen). Each candidate is then fitted exactly as the
 refinement fits a predicted opening (`refine.openings.fit_opening`), and kept only if
 that finds its edges. A door seen from both sides of a partition is one door of both
 walls. numpy only.
@@ -97,8 +99,9 @@ def _holes(grid: PointGrid, wall: Wall) -> list[tuple[str, tuple[float, float, f
             tops = [np.argmax(occupied[k, door_rows:]) + door_rows if occupied[k, door_rows:].any() else nz
                     for k in range(k0, k1)]
             top = float(np.median(tops)) * cell
-            if top < wall.height - 0.02 and hidden[k0:k1, :int(top / cell)].mean() < SHADOW:
-                holes.append(("door", (k0 * cell, k1 * cell, base, base + top)))
+            box = (k0 * cell, k1 * cell, base, base + top)
+            if top < wall.height - 0.02 and hidden[k0:k1, :int(top / cell)].mean() < SHADOW and _revealed(s, z, d, *box):
+                holes.append(("door", box))
     window_cols = np.zeros(nu, bool)
     spans = [None] * nu
     for k in range(nu):
