@@ -28,7 +28,8 @@ EDGE_FLOOR = 0.1  # m: points above this count for a wall's coverage
 LINE_BIN = 0.01  # m
 LINE_MERGE = 0.05  # m: face lines closer than this are one
 MIN_LINE_POINTS = 15
-EDGE_BIN = 0.05  # m: resolution of a line's coverage
+EDGE_BIN = (0.05, 0.3)  # m: resolution of a line's coverage, finest and coarsest (see _edge_bin)
+POINTS_PER_BIN = 1.5  # expected points per coverage bin on a wall: a sparse scan gets coarser bins
 EDGE_BAND = 0.03  # m: points this close to a line lie on it
 TOP_Z = (0.4, 0.06)  # m below the local ceiling: where a wall's points reach and furniture's rarely do
 TOP_SUPPORT = 0.15  # share of a cell edge with points just under the ceiling for it to be a wall
@@ -81,9 +82,9 @@ def face_lines(xyz: np.ndarray, ceiling: np.ndarray) -> tuple[np.ndarray, np.nda
     return lines[0], lines[1]
 
 
-def _coverage(along: np.ndarray, lo: float, n: int) -> np.ndarray:
-    """Which EDGE_BIN bins (n of them from lo) have points."""
-    idx = np.floor((along - lo) / EDGE_BIN).astype(np.int64)
+def _coverage(along: np.ndarray, lo: float, n: int, bin_size: float) -> np.ndarray:
+    """Which bins (n of them from lo) have points."""
+    idx = np.floor((along - lo) / bin_size).astype(np.int64)
     hit = np.zeros(n, bool)
     hit[idx[(idx >= 0) & (idx < n)]] = True
     return hit
@@ -97,22 +98,39 @@ def wall_edges(xyz: np.ndarray, xs: np.ndarray, ys: np.ndarray, ceiling: np.ndar
     z = xyz[:, 2]
     body = xyz[(z > EDGE_FLOOR) & (z < ceiling - 0.05)]
     top = xyz[(z > ceiling - TOP_Z[0]) & (z < ceiling - TOP_Z[1])]
+    step = _edge_bin(top, xs, ys)
     wall_x = np.zeros((len(xs), max(len(ys) - 1, 0)), bool)
     wall_y = np.zeros((len(ys), max(len(xs) - 1, 0)), bool)
     for lines, other, walls, axis in ((xs, ys, wall_x, 0), (ys, xs, wall_y, 1)):
         if len(other) < 2:
             continue
         lo = float(other[0])
-        n = int(math.ceil((other[-1] - lo) / EDGE_BIN)) + 1
-        bins = np.floor((other - lo) / EDGE_BIN + 0.5).astype(np.int64)
+        n = int(math.ceil((other[-1] - lo) / step)) + 1
+        bins = np.floor((other - lo) / step + 0.5).astype(np.int64)
         for i, c in enumerate(lines):
-            covered = _coverage(body[np.abs(body[:, axis] - c) < EDGE_BAND, 1 - axis], lo, n)
-            reaches = _coverage(top[np.abs(top[:, axis] - c) < EDGE_BAND, 1 - axis], lo, n)
+            covered = _coverage(body[np.abs(body[:, axis] - c) < EDGE_BAND, 1 - axis], lo, n, step)
+            reaches = _coverage(top[np.abs(top[:, axis] - c) < EDGE_BAND, 1 - axis], lo, n, step)
             for j in range(len(other) - 1):
                 a, b = bins[j], max(bins[j + 1], bins[j] + 1)
                 walls[i, j] = covered[a:b].mean() >= WALL_COVERAGE and reaches[a:b].mean() >= TOP_SUPPORT
             _fill_gaps(walls[i], np.diff(other))
     return Grid(xs, ys, wall_x, wall_y)
+
+
+def _edge_bin(top: np.ndarray, xs: np.ndarray, ys: np.ndarray) -> float:
+    """The coverage bin for this scan: long enough that a scanned wall puts POINTS_PER_BIN
+    points near the ceiling into each, judged on the best-covered tenth of the face
+    lines (most others are furniture, or walls the scan barely saw)."""
+    rates = []
+    for lines, axis, other in ((xs, 0, ys), (ys, 1, xs)):
+        if len(other) < 2:
+            continue
+        extent = float(other[-1] - other[0])
+        rates += [np.count_nonzero(np.abs(top[:, axis] - c) < EDGE_BAND) / max(extent, 1e-6) for c in lines]
+    if not rates:
+        return EDGE_BIN[0]
+    rate = float(np.quantile(rates, 0.9))  # points per metre along a well-seen wall's top
+    return float(np.clip(POINTS_PER_BIN / max(rate, 1e-6), *EDGE_BIN))
 
 
 def _fill_gaps(edges: np.ndarray, lengths: np.ndarray) -> None:
