@@ -35,6 +35,8 @@ FRONT = (0.05, 1.2)  # m in front of the face (into the room) that can hide it
 REVEAL_DEPTH = (0.03, 0.35)  # m behind the face: where an opening's reveal (its faces through the wall) lies
 REVEAL_EDGE = 0.06  # m: a reveal's points lie this close to the hole's edges
 REVEAL_MIN = 8  # points
+REVEAL_BIN = 0.05  # m: resolution along the wall of the points behind its face
+OPEN_SHARE = 0.3  # a window's face holds at most this share of the density beside it
 
 
 def find_openings(scene: Scene, xyz: np.ndarray) -> Scene:
@@ -43,7 +45,10 @@ def find_openings(scene: Scene, xyz: np.ndarray) -> Scene:
     doors: list[Door] = []
     windows: list[Window] = []
     for wall in scene.walls:
-        for kind, (s0, s1, z0, z1) in _holes(grid, wall):
+        holes = _holes(grid, wall)
+        holes += [("window", box) for box in _reveal_windows(grid, wall)
+                  if not any(h[0] < (box[0] + box[1]) / 2 < h[1] for _, h in holes)]
+        for kind, (s0, s1, z0, z1) in holes:
             a, u = np.array(wall.a[:2]), geometry.wall_vector(wall)[0]
             xy = a + u * (s0 + s1) / 2
             cls, group, base = (Door, doors, DOOR_ID_BASE) if kind == "door" else (Window, windows, WINDOW_ID_BASE)
@@ -121,6 +126,51 @@ def _holes(grid: PointGrid, wall: Wall) -> list[tuple[str, tuple[float, float, f
         if hidden[k0:k1, i0:i1].mean() < SHADOW and _framed(occupied, k0, k1, i0, i1) and _revealed(s, z, d, *box):
             holes.append(("window", box))
     return holes
+
+
+def _reveal_windows(grid: PointGrid, wall: Wall) -> list[tuple[float, float, float, float]]:
+    """Windows found from their reveals: behind an outside wall's face there are no points
+    but an opening's jambs, sill, head and frame, so each cluster of them along the wall
+    outlines a window — where the face is open inside it. This finds the windows a
+    sparse face hides from the hole image (its cells must be coarse there). A partition
+    (its other face fills the space behind) shows none."""
+    s, z, d, length = _face(grid, wall)
+    base = geometry.wall_base(wall)
+    behind = (d < -REVEAL_DEPTH[0]) & (d > -REVEAL_DEPTH[1]) & (z > base + 0.1) & (z < base + wall.height - 0.05)
+    if np.count_nonzero(behind) < REVEAL_MIN or length < 0.5:
+        return []
+    n = max(1, int(length / REVEAL_BIN))
+    filled = np.zeros(n, bool)
+    filled[np.clip((s[behind] / REVEAL_BIN).astype(int), 0, n - 1)] = True
+    if filled.mean() > 0.6:  # something all along behind the face: a partition's other side
+        return []
+    on = np.abs(d) < FACE_BAND
+    found = []
+    for k0, k1 in _runs(_closed(filled, 2)):
+        s0, s1 = k0 * REVEAL_BIN, k1 * REVEAL_BIN
+        mine = behind & (s >= s0) & (s < s1)
+        if np.count_nonzero(mine) < REVEAL_MIN:
+            continue
+        z0, z1 = (float(v) for v in np.quantile(z[mine], [0.03, 0.97]))
+        if not (WINDOW_WIDTH[0] <= s1 - s0 <= WINDOW_WIDTH[1] and z1 - z0 >= WINDOW_MIN_HEIGHT and z0 >= base + 0.2):
+            continue
+        face = on & (s > s0 + REVEAL_EDGE) & (s < s1 - REVEAL_EDGE) & (z > z0 + REVEAL_EDGE) & (z < z1 - REVEAL_EDGE)
+        around = on & (s > s0 - 0.3) & (s < s1 + 0.3) & (z > z0) & (z < z1) & ~((s > s0) & (s < s1))
+        area_in = max((s1 - s0 - 2 * REVEAL_EDGE) * (z1 - z0 - 2 * REVEAL_EDGE), 1e-6)
+        area_around = 0.6 * (z1 - z0)
+        if np.count_nonzero(face) / area_in < OPEN_SHARE * np.count_nonzero(around) / area_around:
+            found.append((s0, s1, z0, z1))
+    return found
+
+
+def _closed(mask: np.ndarray, gap: int) -> np.ndarray:
+    """The mask with runs of at most `gap` False between two Trues filled."""
+    out = mask.copy()
+    idx = np.flatnonzero(mask)
+    for a, b in zip(idx[:-1], idx[1:]):
+        if 1 < b - a <= gap + 1:
+            out[a:b] = True
+    return out
 
 
 def _revealed(s, z, d, s0: float, s1: float, z0: float, z1: float) -> bool:

@@ -218,3 +218,23 @@ def test_a_corner_cut_by_a_diagonal_wall_is_cut():
     square = np.r_[line((0, 0), (5, 0), 500), line((5, 0), (5, 4), 400), line((5, 4), (0, 4), 500),
                    line((0, 4), (0, 0), 400), line((5, 3.2), (4, 4), 130)]
     assert cut_corners([[(0, 0), (5, 0), (5, 4), (0, 4)]], square)[0] == [(0, 0), (5, 0), (5, 4), (0, 4)]
+
+
+def test_a_window_in_a_sparsely_scanned_wall_is_found_from_its_reveal():
+    from model_runtime.geometric.openings import _holes, _reveal_windows
+    from model_runtime.refine.grid import PointGrid
+    rng = np.random.default_rng(5)
+    # A 4 m outside wall (y = 0, room at y > 0) scanned sparsely, random points at ~60 per m²,
+    # with a 0.5 × 0.5 m window (x 1.5…2.0, z 1.2…1.7) and its reveal through the 0.2 m wall.
+    pts = rng.uniform([0, 0, 0], [4, 0, 2.6], (620, 3))
+    pts = pts[~((pts[:, 0] > 1.5) & (pts[:, 0] < 2.0) & (pts[:, 2] > 1.2) & (pts[:, 2] < 1.7))]
+    xyz = np.r_[pts, _window_reveal(rng, 1.5, 2.0, 1.2, 1.7, step=0.03)]
+    wall = Wall(0, (0.0, 0.0, 0.0), (4.0, 0.0, 0.0), 2.6)
+    grid = PointGrid(xyz)
+    assert not [h for k, h in _holes(grid, wall) if k == "window"]  # the face alone is too sparse to show it
+    (s0, s1, z0, z1), = _reveal_windows(grid, wall)
+    assert s0 == pytest.approx(1.5, abs=0.06) and s1 == pytest.approx(2.0, abs=0.06)
+    assert z0 == pytest.approx(1.2, abs=0.06) and z1 == pytest.approx(1.7, abs=0.06)
+    # Behind a partition's face stands its other face, all along: no reveal windows there.
+    other = rng.uniform([0, -0.15, 0], [4, -0.15, 2.6], (2000, 3))
+    assert _reveal_windows(PointGrid(np.r_[xyz, other]), wall) == []
