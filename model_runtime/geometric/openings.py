@@ -3,10 +3,11 @@
 Each wall's face points (within FACE_BAND of its fitted line) are binned into an
 image along the wall × up. A door is a run of columns empty from the floor to at
 least DOOR_MIN_TOP; a window a run of columns empty over a stretch with wall below
-and above it. A hole that something in front of the wall explains (furniture hides
-the wall behind it) is no opening, nor is one whose reveal does not show behind the
-face (a stretch of wall the scan missed goes nowhere; a real opening goes through
-the wall, and its jambs, head and sill are seen). Each candidate is then fitted exactly as the
+and above it. No hole is an opening unless its reveal shows behind the face (a
+stretch of wall the scan missed, or furniture hid, goes nowhere; a real opening goes
+through the wall, and its jambs, head and sill are seen), and a window hole that
+something in front of the wall explains is none either (a door's may be: its open
+leaf stands there). Each candidate is then fitted exactly as the
 refinement fits a predicted opening (`refine.openings.fit_opening`), and kept only if
 that finds its edges. A door seen from both sides of a partition is one door of both
 walls. numpy only.
@@ -105,7 +106,8 @@ def _holes(grid: PointGrid, wall: Wall) -> list[tuple[str, tuple[float, float, f
                     for k in range(k0, k1)]
             top = float(np.median(tops)) * cell
             box = (k0 * cell, k1 * cell, base, base + top)
-            if top < wall.height - 0.02 and hidden[k0:k1, :int(top / cell)].mean() < SHADOW and _revealed(s, z, d, *box):
+            # An open leaf can stand in front of a door, so what hides a door is not asked: its reveal is.
+            if top < wall.height - 0.02 and _revealed(s, z, d, *box):
                 holes.append(("door", box))
     window_cols = np.zeros(nu, bool)
     spans = [None] * nu
