@@ -6,7 +6,8 @@ Both scenes have been fitted to the same points, so every wall carries a confide
 *support* is the sum over its walls of length × (confidence − DOUBT): a wall the
 points show well adds its length, a wall the points contradict (confidence below
 DOUBT: little or nothing of it was scanned) takes length away, so neither inventing
-walls nor leaving real ones out pays. The network's scene is taken when its support
+walls nor leaving real ones out pays; a stretch of surface counts once, so writing a
+wall twice gains nothing. The network's scene is taken when its support
 exceeds the geometric one's by MARGIN (a share of the larger), or when the geometric
 method found no walls — a walk that closed no room still gets the network's reading
 of it, its confidences telling the user which entities to check — and then carries
@@ -18,7 +19,10 @@ numpy only.
 
 from __future__ import annotations
 
+import math
 from dataclasses import replace
+
+import numpy as np
 
 from . import geometry
 from .geometric.openings import without_overlaps
@@ -27,15 +31,47 @@ from .refine import confidence
 
 DOUBT = 0.25
 MARGIN = 0.10
+PARALLEL = math.cos(math.radians(5.0))
+SAME_SURFACE = 0.1  # m: walls this close along one line stand on one surface
 
 
 def support(scene: Scene) -> float:
-    """Σ over the walls of length × (confidence − DOUBT); a wall without a confidence counts as doubtful."""
+    """Σ over the walls of length × (confidence − DOUBT), each stretch of surface counted
+    once: a wall's length that lies along a better-supported wall of the same scene (a
+    duplicate, an overlap) does not count again. A wall without a confidence counts as
+    doubtful."""
     total = 0.0
-    for wall in scene.walls:
+    kept: list = []
+    for wall in sorted(scene.walls, key=lambda w: -(confidence(w) or 0.0)):
         c = confidence(wall)
-        total += geometry.wall_vector(wall)[1] * ((c if c is not None else 0.0) - DOUBT)
+        length = geometry.wall_vector(wall)[1]
+        total += (length - _overlap(wall, kept)) * ((c if c is not None else 0.0) - DOUBT)
+        kept.append(wall)
     return total
+
+
+def _overlap(wall, others) -> float:
+    """How much of `wall`'s length lies along (parallel, within SAME_SURFACE of) the others."""
+    a = np.array(wall.a[:2], float)
+    u, length = geometry.wall_vector(wall)
+    if length <= 0:
+        return 0.0
+    n = np.array([-u[1], u[0]])
+    spans = []
+    for other in others:
+        v, other_length = geometry.wall_vector(other)
+        p, q = np.array(other.a[:2], float) - a, np.array(other.b[:2], float) - a
+        if other_length <= 0 or abs(float(u @ v)) < PARALLEL or max(abs(p @ n), abs(q @ n)) > SAME_SURFACE:
+            continue
+        lo, hi = sorted((float(p @ u), float(q @ u)))
+        if min(hi, length) > max(lo, 0.0):
+            spans.append((max(lo, 0.0), min(hi, length)))
+    covered, end = 0.0, 0.0
+    for lo, hi in sorted(spans):  # the union of the spans
+        lo = max(lo, end)
+        if hi > lo:
+            covered, end = covered + hi - lo, hi
+    return covered
 
 
 def choose(network: Scene, geometric: Scene) -> tuple[Scene, dict]:

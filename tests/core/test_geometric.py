@@ -135,6 +135,13 @@ def test_hybrid_keeps_the_geometric_scene_unless_the_points_clearly_support_the_
     assert choose(invented, Scene())[0] is invented  # nothing found is no better answer
 
 
+def test_a_wall_written_twice_adds_no_support():
+    good = Scene(walls=[_wall(0, (0, 0), (4, 0), 0.9), _wall(1, (4, 0), (4, 3), 0.9)])
+    twice = Scene(walls=[*good.walls, _wall(2, (3, 0.02), (1, 0.02), 0.9), _wall(3, (2, -0.03), (6, -0.03), 0.9)])
+    extra = 2.0 * (0.9 - 0.25)  # only wall 3's 2 m beyond x = 4 is new surface
+    assert support(twice) == pytest.approx(support(good) + extra)
+
+
 def test_rooms_from_the_method_are_closed_loops():
     xyz = _two_rooms(np.random.default_rng(3))
     scene, _ = reconstruct(xyz)
