@@ -44,7 +44,8 @@ class PointGrid:
         self.shape = (int(ij[:, 0].max()) + 1, int(ij[:, 1].max()) + 1)
         key = ij[:, 0] * self.shape[1] + ij[:, 1]
         self.order = np.argsort(key, kind="stable")
-        self.starts = np.searchsorted(key[self.order], np.arange(self.shape[0] * self.shape[1] + 1))
+        counts = np.bincount(key, minlength=self.shape[0] * self.shape[1])
+        self.starts = np.r_[0, np.cumsum(counts)]  # cell k's points: order[starts[k]:starts[k + 1]]
 
     def near_segment(self, a, b, reach: float) -> np.ndarray:
         """Indices of the points whose cells lie within `reach` of the segment a–b's bounding box."""
