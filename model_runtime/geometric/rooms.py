@@ -28,6 +28,7 @@ EDGE_FLOOR = 0.1  # m: points above this count for a wall's coverage
 LINE_BIN = 0.01  # m
 LINE_MERGE = 0.05  # m: face lines closer than this are one
 MIN_LINE_POINTS = 8
+LINE_SHARE = 0.002  # of the points near the ceiling: a face line has at least this many, and MIN_LINE_POINTS
 EDGE_BIN = (0.05, 0.3)  # m: resolution of a line's coverage, finest and coarsest (see _edge_bin)
 POINTS_PER_BIN = 1.5  # expected points per coverage bin on a wall: a sparse scan gets coarser bins
 EDGE_BAND = 0.03  # m: points this close to a line lie on it
@@ -72,7 +73,8 @@ def face_lines(xyz: np.ndarray, ceiling: np.ndarray) -> tuple[np.ndarray, np.nda
         if len(v) == 0:
             lines.append(np.zeros(0))
             continue
-        peaks = histogram_peaks(v, float(v.min()) - 0.05, float(v.max()) + 0.05, LINE_BIN, MIN_LINE_POINTS)
+        least = max(MIN_LINE_POINTS, LINE_SHARE * len(v))  # a dense scan's furniture tops make peaks of a few points
+        peaks = histogram_peaks(v, float(v.min()) - 0.05, float(v.max()) + 0.05, LINE_BIN, least)
         strongest = peaks[0][1] if peaks else 0.0
         kept: list[float] = []
         for position, weight in peaks:  # strongest first: a weaker peak next to a kept one is its shoulder
