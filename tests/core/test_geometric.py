@@ -245,3 +245,14 @@ def test_a_window_in_a_sparsely_scanned_wall_is_found_from_its_reveal():
     # Behind a partition's face stands its other face, all along: no reveal windows there.
     other = rng.uniform([0, -0.15, 0], [4, -0.15, 2.6], (2000, 3))
     assert _reveal_windows(PointGrid(np.r_[xyz, other]), wall) == []
+
+
+def test_a_rooms_ceiling_is_the_highest_strong_level_not_a_wardrobe_top():
+    from model_runtime.geometric import _ceiling_level
+    rng = np.random.default_rng(6)
+    ceiling = np.full(400, 2.7) + rng.normal(0, 0.003, 400)  # sparsely scanned
+    wardrobe = np.full(800, 2.2) + rng.normal(0, 0.003, 800)  # a dense top beneath it
+    walls = rng.uniform(0.0, 2.7, 3000)
+    assert _ceiling_level(np.r_[ceiling, wardrobe, walls], 2.5) == pytest.approx(2.7, abs=0.01)
+    assert _ceiling_level(np.r_[wardrobe, walls], 2.5) == pytest.approx(2.2, abs=0.01)  # no ceiling seen: what is there
+    assert _ceiling_level(np.zeros(0), 2.5) == 2.5
