@@ -19,10 +19,7 @@ numpy only.
 
 from __future__ import annotations
 
-import math
 from dataclasses import replace
-
-import numpy as np
 
 from . import geometry
 from .geometric.openings import without_overlaps
@@ -31,7 +28,6 @@ from .refine import confidence
 
 DOUBT = 0.25
 MARGIN = 0.10
-PARALLEL = math.cos(math.radians(5.0))
 SAME_SURFACE = 0.1  # m: walls this close along one line stand on one surface
 
 
@@ -52,18 +48,15 @@ def support(scene: Scene) -> float:
 
 def _overlap(wall, others) -> float:
     """How much of `wall`'s length lies along (parallel, within SAME_SURFACE of) the others."""
-    a = np.array(wall.a[:2], float)
-    u, length = geometry.wall_vector(wall)
+    length = geometry.wall_vector(wall)[1]
     if length <= 0:
         return 0.0
-    n = np.array([-u[1], u[0]])
     spans = []
     for other in others:
-        v, other_length = geometry.wall_vector(other)
-        p, q = np.array(other.a[:2], float) - a, np.array(other.b[:2], float) - a
-        if other_length <= 0 or abs(float(u @ v)) < PARALLEL or max(abs(p @ n), abs(q @ n)) > SAME_SURFACE:
+        (s0, d0), (s1, d1) = geometry.offset_on_wall(other.a, wall), geometry.offset_on_wall(other.b, wall)
+        if not geometry.are_parallel(wall, other) or max(abs(d0), abs(d1)) > SAME_SURFACE:
             continue
-        lo, hi = sorted((float(p @ u), float(q @ u)))
+        lo, hi = sorted((s0, s1))
         if min(hi, length) > max(lo, 0.0):
             spans.append((max(lo, 0.0), min(hi, length)))
     covered, end = 0.0, 0.0

@@ -32,7 +32,7 @@ import numpy as np
 
 from ..language import Scene, Wall
 from ..refine import RefineOptions, confidence, refine_scene
-from ..refine.fitting import histogram_peaks
+from ..refine.fitting import histogram_peaks, level_of
 from ..refine.grid import within_extent
 from ..refine.walls import floor_and_ceiling_peaks
 from .corners import cut_corners
@@ -73,8 +73,8 @@ def reconstruct(xyz: np.ndarray) -> tuple[Scene, GeometricReport]:
     loops = room_loops(grid, labels)
     flat = (xyz[:, 2] < 0.08) | (xyz[:, 2] > ceiling - 0.08)  # floor and ceiling: they run up to each room's own faces
     loops = separate_shared_lines(loops, oblique[flat, :2])
-    top = (xyz[:, 2] > ceiling - 0.7) & (xyz[:, 2] < ceiling - 0.06)  # walls reach up there; furniture rarely
-    loops = cut_corners(loops, oblique[top, :2])
+    near_ceiling = (xyz[:, 2] > ceiling - 0.7) & (xyz[:, 2] < ceiling - 0.06)  # walls reach up there; furniture rarely
+    loops = cut_corners(loops, oblique[near_ceiling, :2])
     report.rooms = len(loops)
     levels = _room_levels(oblique, ceiling, grid.xs, grid.ys, labels)
     loops = [[tuple(p) for p in from_oblique(np.array(loop), normals)] for loop in loops]
@@ -97,7 +97,7 @@ def reconstruct(xyz: np.ndarray) -> tuple[Scene, GeometricReport]:
         level = {w.id: (w.a[2], w.height) for w in walls}
         scene = Scene(walls=[replace(w, a=(*w.a[:2], level[w.id][0]), b=(*w.b[:2], level[w.id][0]), height=level[w.id][1])
                              for w in scene.walls])
-    if not loops:  # walls on their own must stand on their points: noise makes lines too
+    else:  # walls on their own must stand on their points: noise makes lines too
         scene = Scene(walls=[w for w in scene.walls if (confidence(w) or 0.0) >= FREE_WALL_CONFIDENCE])
         if not scene.walls:
             report.notes.append("no walls found in the points")
@@ -134,6 +134,4 @@ def _ceiling_level(z: np.ndarray, fallback: float) -> float:
     peaks = histogram_peaks(high, CEILING_ABOVE, float(high.max()) + 0.05, 0.01, min_count=5) if len(high) else []
     if not peaks:
         return fallback
-    level = max(p for p, w in peaks if w >= CEILING_SHARE * peaks[0][1])
-    close = high[np.abs(high - level) < 0.015]  # sub-bin: the mean of the points in the peak's centimetres
-    return float(close.mean()) if len(close) else level
+    return level_of(high, max(p for p, w in peaks if w >= CEILING_SHARE * peaks[0][1]))

@@ -21,6 +21,8 @@ from __future__ import annotations
 
 import numpy as np
 
+from ..refine.fitting import line_crossing
+
 REACH = 1.8  # m: how far back from the corner a cut may start (the generator's cuts: up to 1.6 m)
 MIN_CUT = 0.3  # m
 KEEP = 0.3  # m: a cut leaves at least this much of each wall
@@ -115,7 +117,7 @@ def cut_corners(loops, top: np.ndarray):
                 d, e = r[2], r[3]
                 if _turn(a, b, c) > 0 and _turn(b, c, d) < 0 and _turn(c, d, e) > 0 \
                         and _coverage(top, b, c) < EMPTY and _coverage(top, c, d) < EMPTY:
-                    square = _meet(a, b, d, e)
+                    square = line_crossing(a, (b - a) / np.linalg.norm(b - a), d, (e - d) / np.linalg.norm(e - d))
                     if square is not None:
                         cut, rest = _cut(top, a, square, e), r[3:]
             if cut is None:
@@ -125,12 +127,3 @@ def cut_corners(loops, top: np.ndarray):
         out.append([(float(p[0]), float(p[1])) for p in loop])
     return out
 
-
-def _meet(a, b, d, e):
-    """Where line a→b meets line d→e (None if parallel)."""
-    u, v = b - a, e - d
-    det = u[0] * v[1] - u[1] * v[0]
-    if abs(det) < 1e-9:
-        return None
-    t = ((d - a)[0] * v[1] - (d - a)[1] * v[0]) / det
-    return a + t * u

@@ -55,6 +55,21 @@ def histogram_peaks(values: np.ndarray, lo: float, hi: float, bin_size: float, m
     return sorted(peaks, key=lambda p: -p[1])
 
 
+def line_crossing(p: np.ndarray, u: np.ndarray, q: np.ndarray, v: np.ndarray) -> np.ndarray | None:
+    """Where line p + t·u meets line q + r·v; None for (nearly) parallel lines."""
+    det = u[0] * (-v[1]) - u[1] * (-v[0])
+    if abs(det) < math.sin(math.radians(10.0)):
+        return None
+    t = ((q - p)[0] * (-v[1]) - (q - p)[1] * (-v[0])) / det
+    return p + t * u
+
+
+def level_of(values: np.ndarray, peak: float) -> float:
+    """A histogram peak's height to below its bin: the mean of the values in its centimetres."""
+    close = values[np.abs(values - peak) < 0.015]
+    return float(close.mean()) if len(close) else peak
+
+
 def candidate_offsets(d: np.ndarray, band: float, min_support: int, count: int = 3) -> list[float]:
     """Offsets across the predicted line where a surface clearly is (histogram peaks of at
     least a tenth of the strongest), nearest the prediction first. The nearest is not

@@ -12,7 +12,8 @@ from dataclasses import dataclass, replace
 import numpy as np
 
 from ..language import Wall
-from .fitting import INLIER, MIN_SCALE, LineFit, candidate_offsets, fit_line, histogram_peaks, propose_offset
+from .fitting import (INLIER, MIN_SCALE, LineFit, candidate_offsets, fit_line, histogram_peaks, level_of, line_crossing,
+                      propose_offset)
 from .grid import PointGrid
 
 PRE_SNAP = math.radians(6.0)  # a predicted direction this close to the main axes is searched along them
@@ -261,15 +262,6 @@ def consistent_directions(supports: list[WallSupport], axis: float) -> None:
             support.fit = replace(refit, inliers=np.arange(len(support.xy)))
 
 
-def _cross(p: np.ndarray, u: np.ndarray, q: np.ndarray, v: np.ndarray) -> np.ndarray | None:
-    """Where line p + t·u meets line q + r·v; None for (nearly) parallel lines."""
-    det = u[0] * (-v[1]) - u[1] * (-v[0])
-    if abs(det) < math.sin(math.radians(10.0)):
-        return None
-    t = ((q - p)[0] * (-v[1]) - (q - p)[1] * (-v[0])) / det
-    return p + t * u
-
-
 def refine_walls(grid: PointGrid, walls: list[Wall], supports: list[WallSupport], held: set[int] = frozenset()) -> list[Wall]:
     """New corners: where a wall's fitted line crosses the fitted line of the wall it met
     in the prediction, or at its last points for a free end; base and top from the floor
@@ -297,7 +289,7 @@ def refine_walls(grid: PointGrid, walls: list[Wall], supports: list[WallSupport]
             if distance[other] > CORNER_REACH:
                 break
             q, v = lines[other // 2]
-            corner = _cross(p, u, q, v)
+            corner = line_crossing(p, u, q, v)
             if corner is not None and np.linalg.norm(corner - foot) < 2 * CORNER_REACH:
                 break
             corner = None
@@ -369,7 +361,6 @@ def floor_and_ceiling_peaks(z: np.ndarray, near_floor: float, near_ceiling: floa
         if not found:
             return None
         centre = found[0][0]  # sub-bin: the mean of the points in the peak's own centimetres
-        close = values[np.abs(values - centre) < 0.015]
-        return float(close.mean()) if len(close) else centre
+        return level_of(values, centre)
 
     return peak(near_floor), peak(near_ceiling)
