@@ -38,6 +38,8 @@ REVEAL_EDGE = 0.06  # m: a reveal's points lie this close to the hole's edges
 REVEAL_MIN = 8  # points
 REVEAL_BIN = 0.05  # m: resolution along the wall of the points behind its face
 OPEN_SHARE = 0.3  # a window's face holds at most this share of the density beside it
+PARTITION_DEPTH = 0.4  # m: a parallel wall this close behind a face is the partition's other face
+MIN_FACE_DENSITY = 10.0  # points per m²: a face seen more sparsely tells nothing of its holes
 
 
 def find_openings(scene: Scene, xyz: np.ndarray) -> Scene:
@@ -47,8 +49,11 @@ def find_openings(scene: Scene, xyz: np.ndarray) -> Scene:
     windows: list[Window] = []
     for wall in scene.walls:
         holes = _holes(grid, wall)
-        holes += [("window", box) for box in _reveal_windows(grid, wall)
-                  if not any(h[0] < (box[0] + box[1]) / 2 < h[1] for _, h in holes)]
+        holes += [("window", box) for box in _reveal_windows(grid, wall)]  # where both find one, the better fit stands
+        behind = _faces_behind(wall, scene.walls)
+        if behind:
+            face = _face(grid, wall)
+            holes = [(kind, box) for kind, box in holes if not any(_closed_at(face, d, box) for d in behind)]
         for kind, (s0, s1, z0, z1) in holes:
             a, u = np.array(wall.a[:2]), geometry.wall_vector(wall)[0]
             xy = a + u * (s0 + s1) / 2
@@ -58,7 +63,7 @@ def find_openings(scene: Scene, xyz: np.ndarray) -> Scene:
             group.append(candidate)
     walls = scene.wall_by_id()
     openings = []
-    for o in _one_per_hole(doors, walls) + windows:
+    for o in _one_per_hole(doors, walls) + _one_per_hole(windows, walls):
         attached = geometry.attach_opening(o, scene.walls)
         if attached is None:
             continue
@@ -68,8 +73,14 @@ def find_openings(scene: Scene, xyz: np.ndarray) -> Scene:
         fit = fit_opening(grid, attached, wall, behind, density)
         if fit.edges_found >= 3:
             openings.append(with_confidence(fit.opening, 0.25 * fit.edges_found * fit.emptiness))
-    found = Scene(walls=list(scene.walls), doors=[o for o in openings if isinstance(o, Door)],
-                  windows=[o for o in openings if isinstance(o, Window)], bboxes=list(scene.bboxes))
+    kept: list = []
+    # Of two that overlap, a door (a hole from the floor is the surer sign), else the surer fit.
+    for o in sorted(openings, key=lambda o: (isinstance(o, Window), -float(o.extra.get("confidence", 0)))):
+        if not geometry.check_openings(Scene(walls=list(scene.walls), doors=[k for k in kept + [o] if isinstance(k, Door)],
+                                             windows=[k for k in kept + [o] if isinstance(k, Window)])):
+            kept.append(o)
+    found = Scene(walls=list(scene.walls), doors=[o for o in kept if isinstance(o, Door)],
+                  windows=[o for o in kept if isinstance(o, Window)], bboxes=list(scene.bboxes))
     return without_overlaps(found)
 
 
@@ -124,10 +135,24 @@ def _holes(grid: PointGrid, wall: Wall) -> list[tuple[str, tuple[float, float, f
         z0 = float(np.median([spans[k][0] for k in range(k0, k1)])) * cell
         z1 = float(np.median([spans[k][1] for k in range(k0, k1)])) * cell
         i0, i1 = int(z0 / cell), max(int(z1 / cell), int(z0 / cell) + 1)
+        k0, k1 = _widened(occupied, k0, k1, i0, i1)
+        if (k1 - k0) * cell > WINDOW_WIDTH[1]:
+            continue
         box = (k0 * cell, k1 * cell, base + z0, base + z1)
         if hidden[k0:k1, i0:i1].mean() < SHADOW and _framed(occupied, k0, k1, i0, i1) and _revealed(s, z, d, *box):
             holes.append(("window", box))
     return holes
+
+
+def _widened(occupied: np.ndarray, k0: int, k1: int, i0: int, i1: int) -> tuple[int, int]:
+    """The window's columns [k0, k1) grown sideways over columns empty at its height: a
+    column whose wall below the sill is hidden too (a cabinet, a tall sofa in front) has no sill
+    of its own, yet is the same window."""
+    while k0 > 0 and not occupied[k0 - 1, i0:i1].any():
+        k0 -= 1
+    while k1 < len(occupied) and not occupied[k1, i0:i1].any():
+        k1 += 1
+    return k0, k1
 
 
 def _reveal_windows(grid: PointGrid, wall: Wall) -> list[tuple[float, float, float, float]]:
@@ -163,6 +188,36 @@ def _reveal_windows(grid: PointGrid, wall: Wall) -> list[tuple[float, float, flo
         if np.count_nonzero(face) / area_in < OPEN_SHARE * np.count_nonzero(around) / area_around:
             found.append((s0, s1, z0, z1))
     return found
+
+
+def _faces_behind(wall: Wall, walls: list[Wall]) -> list[float]:
+    """The offsets (negative: behind the face) of the other faces of the partition this
+    wall is a face of: parallel walls within PARTITION_DEPTH behind it, overlapping it."""
+    _, length = geometry.wall_vector(wall)
+    found = []
+    for other in walls:
+        if other is wall or not geometry.are_parallel(other, wall):
+            continue
+        (sa, da), (sb, db) = geometry.offset_on_wall(other.a, wall), geometry.offset_on_wall(other.b, wall)
+        if -PARTITION_DEPTH < (da + db) / 2 < -REVEAL_DEPTH[0] and min(sa, sb) < length and max(sa, sb) > 0:
+            found.append((da + db) / 2)
+    return found
+
+
+def _closed_at(face, offset: float, box) -> bool:
+    """Whether the partition's other face, `offset` behind this one, is seen closed where
+    this face has a hole: an opening goes through both faces; a hole in one is a stretch
+    the scan missed. An other face seen too sparsely to tell does not close it."""
+    s, z, d, _ = face
+    s0, s1, z0, z1 = box
+    on = np.abs(d - offset) < FACE_BAND
+    inside = on & (s > s0 + REVEAL_EDGE) & (s < s1 - REVEAL_EDGE) & (z > z0 + REVEAL_EDGE) & (z < z1 - REVEAL_EDGE)
+    around = on & (s > s0 - 0.3) & (s < s1 + 0.3) & (z > z0) & (z < z1) & ~((s > s0) & (s < s1))
+    area_in = max((s1 - s0 - 2 * REVEAL_EDGE) * (z1 - z0 - 2 * REVEAL_EDGE), 1e-6)
+    density_around = np.count_nonzero(around) / (0.6 * max(z1 - z0, 1e-6))
+    if density_around < MIN_FACE_DENSITY:
+        return False
+    return np.count_nonzero(inside) / area_in >= OPEN_SHARE * density_around
 
 
 def _closed(mask: np.ndarray, gap: int) -> np.ndarray:
@@ -228,14 +283,14 @@ def _longest_gap(column: np.ndarray) -> tuple[int, int] | None:
     return best
 
 
-def _one_per_hole(doors: list[Door], walls: dict[int, Wall]) -> list[Door]:
-    """A door through a partition is seen on both faces: keep one of each pair."""
-    kept: list[Door] = []
-    for door in doors:
-        twin = next((k for k in kept if math.dist(k.position[:2], door.position[:2]) < 0.4
-                     and geometry.are_parallel(walls[k.wall0_id], walls[door.wall0_id])), None)
+def _one_per_hole(openings: list, walls: dict[int, Wall]) -> list:
+    """An opening through a partition is seen on both faces: keep one of each pair."""
+    kept: list = []
+    for o in openings:
+        twin = next((k for k in kept if math.dist(k.position[:2], o.position[:2]) < 0.4
+                     and geometry.are_parallel(walls[k.wall0_id], walls[o.wall0_id])), None)
         if twin is None:
-            kept.append(door)
+            kept.append(o)
     return kept
 
 

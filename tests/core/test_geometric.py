@@ -256,3 +256,50 @@ def test_a_rooms_ceiling_is_the_highest_strong_level_not_a_wardrobe_top():
     assert _ceiling_level(np.r_[ceiling, wardrobe, walls], 2.5) == pytest.approx(2.7, abs=0.01)
     assert _ceiling_level(np.r_[wardrobe, walls], 2.5) == pytest.approx(2.2, abs=0.01)  # no ceiling seen: what is there
     assert _ceiling_level(np.zeros(0), 2.5) == 2.5
+
+
+def test_a_sheared_plans_walls_keep_their_measured_slant():
+    # A generated two-room plan sheared by 4.6° (its furniture stands square to the axes):
+    # the refinement must fit the leaning walls along their own direction, not search
+    # for them along the axis a few degrees away, where it finds furniture and snaps.
+    synth = generate_scene(3_100_023)
+    scene, report = reconstruct(synth.xyz[synth.good])
+    def leans(walls):
+        angles = [math.degrees(math.atan2(w.b[1] - w.a[1], w.b[0] - w.a[0])) % 180 for w in walls]
+        return sorted(a for a in angles if 45 < a < 135)
+    truth = leans(synth.scene.walls)
+    assert truth == pytest.approx([85.4] * 4, abs=0.1)
+    assert leans(scene.walls) == pytest.approx(truth, abs=1.0)
+
+
+def test_a_window_above_a_cabinet_is_found_to_its_full_width():
+    from model_runtime.geometric.openings import _holes
+    from model_runtime.refine.grid import PointGrid
+    rng = np.random.default_rng(8)
+    # A 4 m wall (y = 0) with a 1.6 m window (x 1…2.6, z 1.2…2.2) and its reveal; a cabinet
+    # 0.4 m in front hides the wall below the window's right half and its sill (x 1.8…3.2,
+    # z 0…1.4), so those columns look empty from the floor up: the window must still span them.
+    face = _face(rng, (0, 0), (4, 0), 0.0, 2.6, holes=[(1.0, 2.6, 1.2, 2.2), (1.8, 3.2, 0.0, 1.4)])
+    cabinet = _face(rng, (1.8, 0.4), (3.2, 0.4), 0.0, 1.4)
+    xyz = np.r_[face, cabinet, _window_reveal(rng, 1.0, 2.6, 1.2, 2.2)]
+    wall = Wall(0, (0.0, 0.0, 0.0), (4.0, 0.0, 0.0), 2.6)
+    windows = [box for kind, box in _holes(PointGrid(xyz), wall) if kind == "window"]
+    assert len(windows) == 1
+    s0, s1, z0, z1 = windows[0]
+    assert s0 == pytest.approx(1.0, abs=0.1) and s1 == pytest.approx(2.6, abs=0.1)
+
+
+def test_a_hole_in_one_face_of_a_partition_whose_other_face_is_closed_is_no_opening():
+    from model_runtime.geometric.openings import find_openings
+    rng = np.random.default_rng(9)
+    # A 0.15 m partition (faces y = 0 and y = -0.15): the face at y = 0 misses a patch, with
+    # points between the faces at its edges (what a reveal would show), but the other face,
+    # seen sparsely (40 points per m²), is seen there as much as beside it: nothing goes through.
+    near = _face(rng, (0, 0), (4, 0), 0.0, 2.6, holes=[(1.4, 2.4, 1.0, 1.8)])
+    far = np.c_[rng.uniform(0, 4, 416), np.full(416, -0.15), rng.uniform(0, 2.6, 416)]
+    edges = _window_reveal(rng, 1.4, 2.4, 1.0, 1.8, depth=0.12)
+    walls = [Wall(0, (0.0, 0.0, 0.0), (4.0, 0.0, 0.0), 2.6), Wall(1, (4.0, -0.15, 0.0), (0.0, -0.15, 0.0), 2.6)]
+    assert find_openings(Scene(walls=walls), np.r_[near, far, edges]).windows == []
+    # With the other face open there too, the same hole goes through: a window.
+    far_open = far[~((far[:, 0] > 1.4) & (far[:, 0] < 2.4) & (far[:, 2] > 1.0) & (far[:, 2] < 1.8))]
+    assert len(find_openings(Scene(walls=walls), np.r_[near, far_open, edges]).windows) == 1
