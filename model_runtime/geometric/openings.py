@@ -3,14 +3,17 @@
 Each wall's face points (within FACE_BAND of its fitted line) are binned into an
 image along the wall × up. A door is a run of columns empty from the floor to at
 least DOOR_MIN_TOP; a window a run of columns empty over a stretch with wall below
-and above it. No hole is an opening unless its reveal shows behind the face (a
-stretch of wall the scan missed, or furniture hid, goes nowhere; a real opening goes
-through the wall, and its jambs, head and sill are seen), and a window hole that
-something in front of the wall explains is none either (a door's may be: its open
-leaf stands there). Each candidate is then fitted exactly as the
-refinement fits a predicted opening (`refine.openings.fit_opening`), and kept only if
-that finds its edges. A door seen from both sides of a partition is one door of both
-walls. numpy only.
+and above it (grown sideways over columns whose wall below the sill is hidden). No
+hole is an opening unless it goes through the wall: its reveal shows behind the face
+(jambs, head, sill), or, where the reveal was not seen, the face's points edge it
+square on all four sides — a stretch of wall the scan missed is round-edged or
+ragged, and one furniture hid has the furniture in front. On a partition the other
+face must be open there too. A window hole that something in front of the wall
+explains is none either (a door's may be: its open leaf stands there). Each
+candidate is then fitted exactly as the refinement fits a predicted opening
+(`refine.openings.fit_opening`), and kept only if that finds its edges; of two that
+overlap, a door stands before a window, and the better-fitted window before the
+other. An opening seen from both sides of a partition is one opening. numpy only.
 """
 
 from __future__ import annotations
@@ -38,6 +41,9 @@ REVEAL_EDGE = 0.06  # m: a reveal's points lie this close to the hole's edges
 REVEAL_MIN = 8  # points
 REVEAL_BIN = 0.05  # m: resolution along the wall of the points behind its face
 OPEN_SHARE = 0.3  # a window's face holds at most this share of the density beside it
+STRAIGHT_AT = (0.15, 0.5, 0.85)  # of a hole's height (and width): where its edges are read
+STRAIGHT_BAND = 0.04  # m: the points this close to each reading's line take part
+STRAIGHT_TOLERANCE = (0.05, 0.03)  # m, and share of the hole's size: how far the readings of one edge may differ
 PARTITION_DEPTH = 0.4  # m: a parallel wall this close behind a face is the partition's other face
 MIN_FACE_DENSITY = 10.0  # points per m²: a face seen more sparsely tells nothing of its holes
 
@@ -118,7 +124,7 @@ def _holes(grid: PointGrid, wall: Wall) -> list[tuple[str, tuple[float, float, f
             top = float(np.median(tops)) * cell
             box = (k0 * cell, k1 * cell, base, base + top)
             # An open leaf can stand in front of a door, so what hides a door is not asked: its reveal is.
-            if top < wall.height - 0.02 and _revealed(s, z, d, *box):
+            if top < wall.height - 0.02 and (_revealed(s, z, d, *box) or _square_cut(s[on], z[on], *box, door=True)):
                 holes.append(("door", box))
     window_cols = np.zeros(nu, bool)
     spans = [None] * nu
@@ -139,7 +145,8 @@ def _holes(grid: PointGrid, wall: Wall) -> list[tuple[str, tuple[float, float, f
         if (k1 - k0) * cell > WINDOW_WIDTH[1]:
             continue
         box = (k0 * cell, k1 * cell, base + z0, base + z1)
-        if hidden[k0:k1, i0:i1].mean() < SHADOW and _framed(occupied, k0, k1, i0, i1) and _revealed(s, z, d, *box):
+        if hidden[k0:k1, i0:i1].mean() < SHADOW and _framed(occupied, k0, k1, i0, i1) \
+                and (_revealed(s, z, d, *box) or _square_cut(s[on], z[on], *box)):
             holes.append(("window", box))
     return holes
 
@@ -247,6 +254,31 @@ def _revealed(s, z, d, s0: float, s1: float, z0: float, z1: float) -> bool:
     if n_edge < REVEAL_MIN:
         return False
     return area_centre == 0.0 or n_edge / area_edge >= 2.0 * n_centre / area_centre
+
+
+def _square_cut(s, z, s0: float, s1: float, z0: float, z1: float, door: bool = False) -> bool:
+    """Whether the face's points edge the hole straight on all four sides: a window is
+    cut square even where its reveal was not seen, and a patch the scan missed (glass,
+    a black or shiny surface, a spot the tracker lost) is round-edged or ragged. The
+    edges are read at three heights and three places across, as the nearest face points
+    to the hole's centre; each side's three readings must agree. A door's bottom is the
+    floor, and not read."""
+    cs, cz = (s0 + s1) / 2, (z0 + z1) / 2
+    width, height = s1 - s0, z1 - z0
+    sides = []
+    for along, across, centre, size, other, floor in ((s, z, cs, width, (z0, z1), False),
+                                                      (z, s, cz, height, (s0, s1), door)):
+        lows, highs = [], []
+        for t in STRAIGHT_AT:
+            at = other[0] + t * (other[1] - other[0])
+            row = along[np.abs(across - at) < STRAIGHT_BAND]
+            below, above = row[row < centre], row[row > centre]
+            if len(above) == 0 or len(below) == 0 and not floor:
+                return False
+            lows.append(float(below.max()) if not floor else z0)
+            highs.append(float(above.min()))
+        sides += [(lows, size), (highs, size)]
+    return all(max(v) - min(v) <= STRAIGHT_TOLERANCE[0] + STRAIGHT_TOLERANCE[1] * size for v, size in sides)
 
 
 def _framed(occupied: np.ndarray, k0: int, k1: int, i0: int, i1: int) -> bool:

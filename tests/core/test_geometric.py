@@ -34,11 +34,12 @@ def _window_reveal(rng, x0, x1, z0, z1, depth=0.2, step=0.02):
     return np.concatenate(parts) + rng.normal(0, 0.003, (sum(len(p) for p in parts), 3))
 
 
-def _two_rooms(rng, reveal=True):
+def _two_rooms(rng, reveal=True, round_hole=False):
     """Rooms 4 × 3 m and 3 × 3 m side by side, a 0.15 m partition at x = 4…4.15 with a
     0.9 m door, a 1.2 × 1.0 m window in the first room's south wall (with its reveal
-    through the wall, unless `reveal` is False: then it is only a patch the scan
-    missed); ceiling 2.6 m."""
+    through the wall, unless `reveal` is False); with `round_hole` the south wall has
+    no window but misses a round patch of points there (glass, a shiny surface);
+    ceiling 2.6 m."""
     h = 2.6
     parts = []
     door = (1.0, 1.9, -1.0, 2.05)
@@ -53,7 +54,10 @@ def _two_rooms(rng, reveal=True):
                 holes = [door]
             if r == 1 and k == 3:  # the same door from the other side (this face runs from y=3 to 0)
                 holes = [(3 - door[1], 3 - door[0], door[2], door[3])]
-            parts.append(_face(rng, a, b, 0.0, h, holes=holes))
+            face = _face(rng, a, b, 0.0, h, holes=[] if round_hole and r == 0 and k == 0 else holes)
+            if round_hole and r == 0 and k == 0:
+                face = face[np.hypot(face[:, 0] - 2.0, face[:, 2] - 1.4) > 0.55]
+            parts.append(face)
         x0, y0 = corners[0]
         x1, y1 = corners[2]
         gx, gy = (g.ravel() for g in np.meshgrid(np.arange(x0 + 0.05, x1 - 0.05, 0.06), np.arange(y0 + 0.05, y1 - 0.05, 0.06)))
@@ -81,10 +85,13 @@ def test_two_rooms_with_a_partition_a_door_through_both_walls_and_a_window():
     assert window.width == pytest.approx(1.2, abs=0.04) and window.height == pytest.approx(1.0, abs=0.04)
 
 
-def test_a_hole_with_nothing_behind_it_is_no_window():
-    scene, _ = reconstruct(_two_rooms(np.random.default_rng(0), reveal=False))
+def test_a_round_patch_the_scan_missed_is_no_window_and_a_square_hole_is_one_without_its_reveal():
+    scene, _ = reconstruct(_two_rooms(np.random.default_rng(0), reveal=False, round_hole=True))
     assert len(scene.walls) == 8 and len(scene.doors) == 1
-    assert scene.windows == []  # a stretch of wall the scan missed, not an opening
+    assert scene.windows == []  # a patch the scan missed: round-edged, nothing behind it
+    scene, _ = reconstruct(_two_rooms(np.random.default_rng(0), reveal=False))
+    assert len(scene.windows) == 1  # cut square: a window, though its reveal was not seen
+    assert scene.windows[0].width == pytest.approx(1.2, abs=0.04)
 
 
 def test_a_synthetic_apartment_gets_most_walls_exactly():
