@@ -27,8 +27,9 @@ TOP_BAND = (0.7, 0.03)  # m below the local ceiling: the band whose points propo
 EDGE_FLOOR = 0.1  # m: points above this count for a wall's coverage
 LINE_BIN = 0.01  # m
 LINE_MERGE = 0.05  # m: face lines closer than this are one
-MIN_LINE_POINTS = 8
+MIN_LINE_POINTS = 8  # the smoothed histogram peak (about 25 points within ±2 cm of the line)
 LINE_SHARE = 0.002  # of the points near the ceiling: a face line has at least this many, and MIN_LINE_POINTS
+LINE_RELATIVE = 0.03  # of the strongest face line: a weaker peak is clutter
 EDGE_BIN = (0.05, 0.3)  # m: resolution of a line's coverage, finest and coarsest (see _edge_bin)
 POINTS_PER_BIN = 1.5  # expected points per coverage bin on a wall: a sparse scan gets coarser bins
 EDGE_BAND = 0.03  # m: points this close to a line lie on it
@@ -78,7 +79,7 @@ def face_lines(xyz: np.ndarray, ceiling: np.ndarray) -> tuple[np.ndarray, np.nda
         strongest = peaks[0][1] if peaks else 0.0
         kept: list[float] = []
         for position, weight in peaks:  # strongest first: a weaker peak next to a kept one is its shoulder
-            if weight >= 0.03 * strongest and all(abs(position - k) >= LINE_MERGE for k in kept):
+            if weight >= LINE_RELATIVE * strongest and all(abs(position - k) >= LINE_MERGE for k in kept):
                 kept.append(position)
         lines.append(np.array(sorted(kept)))
     return lines[0], lines[1]

@@ -31,6 +31,7 @@ from .walls import (NO_SUPPORT, WallSupport, consistent_directions, fit_wall, ma
 CONFIDENCE_KEY = "confidence"
 RESIDUAL_SCALE = 0.02  # m: a wall's confidence is its coverage × exp(-½ (fit RMS / this)²): 0.61 at 2 cm
 MAX_MOVE = 0.6  # m: a refined corner further than this from the prediction is not trusted
+MAX_POINTS = 60_000  # a denser scan is thinned to this many, evenly: a wall's fit needs no more
 
 
 @dataclass
@@ -60,6 +61,8 @@ def refine_scene(scene: Scene, xyz: np.ndarray, options: RefineOptions | None = 
     report = RefineReport()
     xyz = np.asarray(xyz, np.float64).reshape(-1, 3)
     xyz = xyz[np.isfinite(xyz).all(1)]
+    if len(xyz) > MAX_POINTS:  # the same points every run: a fixed draw
+        xyz = xyz[np.sort(np.random.default_rng(0).choice(len(xyz), MAX_POINTS, replace=False))]
     chosen = (lambda e: True) if opts.only is None else (lambda e: e.id in opts.only)  # noqa: E731
 
     grid = PointGrid(xyz)
