@@ -39,6 +39,7 @@ WALL_COVERAGE = 0.5  # share of a cell edge with points along it for the edge to
 PARTITION_MAX = 0.32  # m: a cell this thin between two walls is the inside of a partition
 GAP_FILL = 1.0  # m: an open stretch of a line this short between two walls is filled
 MIN_ROOM_AREA = 1.5  # m²
+MIN_ROOM_WIDTH = 0.7  # m: a room's floor area over its longest side; a corridor is wider
 MIN_FREE_WALL = 1.0  # m
 MIN_EDGE = 0.25  # m: a room's boundary step shorter than this is a reveal or a frame, not a wall
 
@@ -202,12 +203,19 @@ def room_cells(grid: Grid) -> np.ndarray:
 
 
 def _merge_small(labels: np.ndarray, areas: np.ndarray, w: np.ndarray, h: np.ndarray) -> np.ndarray:
-    """Regions too small to be rooms are dropped — except one that lies inside a room's
-    bounding box and borders it: the floor behind a wardrobe whose front reads as a
-    wall. It joins that room, so the room's wall runs behind the wardrobe, not along
-    its front. Rooms are then numbered 0, 1, … in order."""
+    """Regions too small to be rooms are dropped: too little floor, or too narrow (a
+    strip between two faces, seen through a doorway) — except one that lies inside a
+    room's bounding box and borders it: the floor behind a wardrobe whose front reads
+    as a wall. It joins that room, so the room's wall runs behind the wardrobe, not
+    along its front. Rooms are then numbered 0, 1, … in order."""
     nx, ny = labels.shape
-    small = {r for r in range(len(areas)) if areas[r] < MIN_ROOM_AREA}
+    x_at, y_at = np.r_[0.0, np.cumsum(w)], np.r_[0.0, np.cumsum(h)]
+
+    def mean_width(r: int) -> float:  # floor area over the longer side of its bounding box
+        ii, jj = np.nonzero(labels == r)
+        return areas[r] / max(x_at[ii.max() + 1] - x_at[ii.min()], y_at[jj.max() + 1] - y_at[jj.min()], 1e-9)
+
+    small = {r for r in range(len(areas)) if areas[r] < MIN_ROOM_AREA or mean_width(r) < MIN_ROOM_WIDTH}
     boxes = {}
     for r in set(range(len(areas))) - small:
         ii, jj = np.nonzero(labels == r)

@@ -310,3 +310,19 @@ def test_a_hole_in_one_face_of_a_partition_whose_other_face_is_closed_is_no_open
     # With the other face open there too, the same hole goes through: a window.
     far_open = far[~((far[:, 0] > 1.4) & (far[:, 0] < 2.4) & (far[:, 2] > 1.0) & (far[:, 2] < 1.8))]
     assert len(find_openings(Scene(walls=walls), np.r_[near, far_open, edges]).windows) == 1
+
+
+def test_a_strip_between_two_faces_is_no_room():
+    # A 4 × 3 m room and, beyond its east wall, a 6 m × 0.4 m strip walled on all sides
+    # (the faces either side of a door's reveal, seen on and on through the doorway):
+    # 2.4 m² of floor, but no room is 0.4 m wide (nor is it a partition: thicker than one).
+    xs, ys = np.array([0.0, 4.0, 10.0]), np.array([0.0, 1.0, 1.4, 3.0])
+    wall_x = np.zeros((3, 3), bool)
+    wall_y = np.zeros((4, 2), bool)
+    wall_x[0, :] = wall_x[1, :] = True  # the room's west and east walls
+    wall_y[0, 0] = wall_y[3, 0] = True  # its south and north walls
+    wall_x[2, 1] = True  # the strip's far end
+    wall_y[1, 1] = wall_y[2, 1] = True  # the strip's two faces
+    labels = room_cells(Grid(xs, ys, wall_x, wall_y))
+    assert labels[0].tolist() == [0, 0, 0]  # the room
+    assert labels[1].tolist() == [-1, -1, -1]  # the strip is none
