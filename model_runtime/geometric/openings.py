@@ -188,11 +188,8 @@ def _reveal_windows(grid: PointGrid, wall: Wall) -> list[tuple[float, float, flo
         z0, z1 = (float(v) for v in np.quantile(z[mine], [0.03, 0.97]))
         if not (WINDOW_WIDTH[0] <= s1 - s0 <= WINDOW_WIDTH[1] and z1 - z0 >= WINDOW_MIN_HEIGHT and z0 >= base + 0.2):
             continue
-        face = on & (s > s0 + REVEAL_EDGE) & (s < s1 - REVEAL_EDGE) & (z > z0 + REVEAL_EDGE) & (z < z1 - REVEAL_EDGE)
-        around = on & (s > s0 - 0.3) & (s < s1 + 0.3) & (z > z0) & (z < z1) & ~((s > s0) & (s < s1))
-        area_in = max((s1 - s0 - 2 * REVEAL_EDGE) * (z1 - z0 - 2 * REVEAL_EDGE), 1e-6)
-        area_around = 0.6 * (z1 - z0)
-        if np.count_nonzero(face) / area_in < OPEN_SHARE * np.count_nonzero(around) / area_around:
+        inside, around = _densities(s[on], z[on], (s0, s1, z0, z1))
+        if inside < OPEN_SHARE * around:
             found.append((s0, s1, z0, z1))
     return found
 
@@ -216,15 +213,19 @@ def _closed_at(face, offset: float, box) -> bool:
     this face has a hole: an opening goes through both faces; a hole in one is a stretch
     the scan missed. An other face seen too sparsely to tell does not close it."""
     s, z, d, _ = face
-    s0, s1, z0, z1 = box
     on = np.abs(d - offset) < FACE_BAND
-    inside = on & (s > s0 + REVEAL_EDGE) & (s < s1 - REVEAL_EDGE) & (z > z0 + REVEAL_EDGE) & (z < z1 - REVEAL_EDGE)
-    around = on & (s > s0 - 0.3) & (s < s1 + 0.3) & (z > z0) & (z < z1) & ~((s > s0) & (s < s1))
+    inside, around = _densities(s[on], z[on], box)
+    return around >= MIN_FACE_DENSITY and inside >= OPEN_SHARE * around
+
+
+def _densities(s, z, box) -> tuple[float, float]:
+    """Points per m² of a face inside the box (clear of its edges) and in the 0.3 m of
+    face either side of it."""
+    s0, s1, z0, z1 = box
+    inside = (s > s0 + REVEAL_EDGE) & (s < s1 - REVEAL_EDGE) & (z > z0 + REVEAL_EDGE) & (z < z1 - REVEAL_EDGE)
+    around = (s > s0 - 0.3) & (s < s1 + 0.3) & (z > z0) & (z < z1) & ~((s > s0) & (s < s1))
     area_in = max((s1 - s0 - 2 * REVEAL_EDGE) * (z1 - z0 - 2 * REVEAL_EDGE), 1e-6)
-    density_around = np.count_nonzero(around) / (0.6 * max(z1 - z0, 1e-6))
-    if density_around < MIN_FACE_DENSITY:
-        return False
-    return np.count_nonzero(inside) / area_in >= OPEN_SHARE * density_around
+    return np.count_nonzero(inside) / area_in, np.count_nonzero(around) / (0.6 * max(z1 - z0, 1e-6))
 
 
 def _closed(mask: np.ndarray, gap: int) -> np.ndarray:
