@@ -24,7 +24,7 @@ import numpy as np
 from .. import geometry
 from ..language import Door, Scene, Wall, validate
 from .openings import fit_opening, wall_axes
-from .grid import PointGrid
+from .grid import PointGrid, within_extent
 from .walls import (NO_SUPPORT, WallSupport, consistent_directions, fit_wall, main_axis, refine_walls,
                     separate_partition_faces, surface_coverage)
 
@@ -61,6 +61,7 @@ def refine_scene(scene: Scene, xyz: np.ndarray, options: RefineOptions | None = 
     report = RefineReport()
     xyz = np.asarray(xyz, np.float64).reshape(-1, 3)
     xyz = xyz[np.isfinite(xyz).all(1)]
+    xyz = within_extent(xyz)  # far outliers would take a share of the thinned points
     if len(xyz) > MAX_POINTS:  # the same points every run: a fixed draw
         xyz = xyz[np.sort(np.random.default_rng(0).choice(len(xyz), MAX_POINTS, replace=False))]
     chosen = (lambda e: True) if opts.only is None else (lambda e: e.id in opts.only)  # noqa: E731

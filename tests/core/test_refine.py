@@ -180,3 +180,15 @@ def test_far_outliers_do_not_size_the_grid():
 
     scene, _ = reconstruct(np.concatenate([xyz, far]))
     assert len(scene.walls) == 4
+
+
+def test_a_dense_scan_is_thinned_the_same_way_every_run_and_fits_as_well():
+    rng = np.random.default_rng(11)
+    xyz, truth = _box_room(rng)
+    dense = np.concatenate([xyz + rng.normal(0, 0.002, xyz.shape) for _ in range(4)])  # ~4 × the points, over MAX_POINTS
+    moved = [_shifted(w, 0.04, -0.05) for w in truth]
+    first, _ = refine_scene(Scene(walls=moved), dense)
+    again, _ = refine_scene(Scene(walls=moved), dense)
+    assert first == again
+    for got, want in zip(first.walls, truth):
+        assert math.dist(got.a[:2], want.a[:2]) < 0.01 and math.dist(got.b[:2], want.b[:2]) < 0.01
