@@ -1,6 +1,7 @@
 """Refinement: the network proposes the layout, the scan fixes the geometry.
 
     scene (walls, attached doors and windows) + the points, both in one z-up frame
+      (far outliers dropped; a scan denser than MAX_POINTS thinned to it by a fixed draw)
       ──fit_wall──▶ each wall's line, fitted robustly to the surface nearest it
       ──separate_partition_faces──▶ the two walls of a partition on its two faces, not one
       ──consistent_directions──▶ right angles and parallels kept where the points allow
