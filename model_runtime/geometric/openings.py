@@ -274,7 +274,7 @@ def _square_cut(s, z, s0: float, s1: float, z0: float, z1: float, door: bool = F
             at = other[0] + t * (other[1] - other[0])
             row = along[np.abs(across - at) < STRAIGHT_BAND]
             below, above = row[row < centre], row[row > centre]
-            if len(above) == 0 or len(below) == 0 and not floor:
+            if len(above) == 0 or (len(below) == 0 and not floor):
                 return False
             lows.append(float(below.max()) if not floor else z0)
             highs.append(float(above.min()))
