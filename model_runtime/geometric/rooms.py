@@ -210,16 +210,17 @@ def _merge_small(labels: np.ndarray, areas: np.ndarray, w: np.ndarray, h: np.nda
     along its front. Rooms are then numbered 0, 1, … in order."""
     nx, ny = labels.shape
     x_at, y_at = np.r_[0.0, np.cumsum(w)], np.r_[0.0, np.cumsum(h)]
-
-    def mean_width(r: int) -> float:  # floor area over the longer side of its bounding box
-        ii, jj = np.nonzero(labels == r)
-        return areas[r] / max(x_at[ii.max() + 1] - x_at[ii.min()], y_at[jj.max() + 1] - y_at[jj.min()], 1e-9)
-
-    small = {r for r in range(len(areas)) if areas[r] < MIN_ROOM_AREA or mean_width(r) < MIN_ROOM_WIDTH}
-    boxes = {}
-    for r in set(range(len(areas))) - small:
+    boxes = {}  # each region's cell bounding box (i0, i1, j0, j1)
+    for r in range(len(areas)):
         ii, jj = np.nonzero(labels == r)
         boxes[r] = (ii.min(), ii.max(), jj.min(), jj.max())
+
+    def mean_width(r: int) -> float:  # floor area over the longer side of its bounding box
+        i0, i1, j0, j1 = boxes[r]
+        return areas[r] / max(x_at[i1 + 1] - x_at[i0], y_at[j1 + 1] - y_at[j0], 1e-9)
+
+    small = {r for r in range(len(areas)) if areas[r] < MIN_ROOM_AREA or mean_width(r) < MIN_ROOM_WIDTH}
+    boxes = {r: box for r, box in boxes.items() if r not in small}
     for region in small:
         ii, jj = np.nonzero(labels == region)
         target = -1

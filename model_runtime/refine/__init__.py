@@ -60,9 +60,7 @@ def refine_scene(scene: Scene, xyz: np.ndarray, options: RefineOptions | None = 
     confidence on every entity."""
     opts = options or RefineOptions()
     report = RefineReport()
-    xyz = np.asarray(xyz, np.float64).reshape(-1, 3)
-    xyz = xyz[np.isfinite(xyz).all(1)]
-    xyz = within_extent(xyz)  # far outliers would take a share of the thinned points
+    xyz = within_extent(xyz)  # finite points only, far outliers dropped: they would take a share of the thinned points
     if len(xyz) > MAX_POINTS:  # the same points every run: a fixed draw
         xyz = xyz[np.sort(np.random.default_rng(0).choice(len(xyz), MAX_POINTS, replace=False))]
     chosen = (lambda e: True) if opts.only is None else (lambda e: e.id in opts.only)  # noqa: E731
