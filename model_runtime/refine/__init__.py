@@ -7,6 +7,7 @@
       ──consistent_directions──▶ right angles and parallels kept where the points allow
       ──refine_walls──▶ corners where adjacent walls' lines cross, base and top from floor and ceiling
       ──fit_opening──▶ each door's and window's rectangle from the hole in its wall's points
+                       (where it is not found all round: the nearest hole through the wall, within HOLE_REACH)
       ──confidence──▶ every entity's support in the scan, written as `confidence=…`
 
 Any entity the points do not support, or whose refined form the validator refuses,
@@ -24,8 +25,9 @@ import numpy as np
 
 from .. import geometry
 from ..language import Door, Scene, Wall, validate
-from .openings import fit_opening, wall_axes
 from .grid import PointGrid, within_extent
+from .holes import wall_holes
+from .openings import OpeningFit, fit_opening, wall_axes
 from .walls import (NO_SUPPORT, WallSupport, consistent_directions, fit_wall, main_axis, refine_walls,
                     separate_partition_faces, surface_coverage)
 
@@ -33,6 +35,7 @@ CONFIDENCE_KEY = "confidence"
 RESIDUAL_SCALE = 0.02  # m: a wall's confidence is its coverage × exp(-½ (fit RMS / this)²): 0.61 at 2 cm
 MAX_MOVE = 0.6  # m: a refined corner further than this from the prediction is not trusted
 MAX_POINTS = 60_000  # a denser scan is thinned to this many, evenly: a wall's fit needs no more
+HOLE_REACH = 1.5  # m along the wall: how far from a predicted opening the hole it stands for is looked for
 
 
 @dataclass
@@ -80,6 +83,7 @@ def refine_scene(scene: Scene, xyz: np.ndarray, options: RefineOptions | None = 
     sup_by_id = {w.id: s for w, s in zip(walls, supports)}
 
     openings = []
+    holes: dict[int, list] = {}  # each wall's holes, found once for all its openings
     for o in scene.openings:
         wall = by_id.get(o.wall0_id)
         if wall is None or not chosen(o) and not _moved(scene.wall_by_id().get(o.wall0_id), wall):
@@ -89,7 +93,7 @@ def refine_scene(scene: Scene, xyz: np.ndarray, options: RefineOptions | None = 
             openings.append(_follow_wall(o, scene.wall_by_id()[o.wall0_id], wall))
             continue
         behind = by_id.get(o.wall1_id) if isinstance(o, Door) else None
-        fit = fit_opening(grid, o, wall, behind, _density(wall, sup_by_id[wall.id]))
+        fit = _fit_near(grid, o, wall, behind, _density(wall, sup_by_id[wall.id]), holes)
         if fit.edges_found < 2:
             fit_o = _follow_wall(o, scene.wall_by_id()[o.wall0_id], wall)  # moved with its wall, shape kept
             openings.append(with_confidence(fit_o, 0.25 * fit.edges_found * fit.emptiness))
@@ -107,6 +111,34 @@ def refine_scene(scene: Scene, xyz: np.ndarray, options: RefineOptions | None = 
     refined = Scene(walls=walls, doors=[o for o in openings if isinstance(o, Door)],
                     windows=[o for o in openings if not isinstance(o, Door)], bboxes=list(scene.bboxes))
     return _valid_or_original(refined, scene, report), report
+
+
+def _fit_near(grid: PointGrid, opening, wall: Wall, behind: Wall | None, density: float,
+              holes: dict[int, list]) -> OpeningFit:
+    """The opening fitted to its hole. The network places an opening on the right wall
+    more often than at the right place along it (half a metre off is common), and a
+    fit reads the hole's edges only around the prediction; so where they are not all
+    found, the holes through the wall (`holes.wall_holes`, as the geometric method finds
+    them) of the opening's kind within HOLE_REACH are tried, nearest first, and the
+    first whose edges are found all but one takes the opening's place — if it finds
+    more of them than the fit at the prediction did."""
+    fit = fit_opening(grid, opening, wall, behind, density)
+    if fit.edges_found == 4:
+        return fit
+    if wall.id not in holes:
+        holes[wall.id] = wall_holes(grid, wall)
+    kind = "door" if isinstance(opening, Door) else "window"
+    a, u, _ = wall_axes(wall)
+    predicted = float((np.array(opening.position[:2]) - a) @ u)
+    near = sorted((abs((s0 + s1) / 2 - predicted), (s0, s1, z0, z1)) for k, (s0, s1, z0, z1) in holes[wall.id]
+                  if k == kind and abs((s0 + s1) / 2 - predicted) <= HOLE_REACH)
+    for _, (s0, s1, z0, z1) in near:
+        xy = a + u * (s0 + s1) / 2
+        there = replace(opening, position=(float(xy[0]), float(xy[1]), (z0 + z1) / 2), width=s1 - s0, height=z1 - z0)
+        moved = fit_opening(grid, there, wall, behind, density)
+        if moved.edges_found >= 3:
+            return moved if moved.edges_found > fit.edges_found else fit
+    return fit
 
 
 def _trusted(old: Wall, new: Wall, support: WallSupport, chosen: bool, report: RefineReport) -> Wall:

@@ -77,6 +77,28 @@ def test_a_door_hole_is_found_and_its_bottom_is_the_floor():
     assert confidence(door) > 0.5
 
 
+def test_an_opening_placed_half_a_metre_off_along_its_wall_moves_onto_its_hole():
+    # The network finds the right wall more often than the right place on it: the window it
+    # writes at s = 2.1 stands for the hole at s 2.6…3.4 (z 1.0…2.0) beside it; a door written
+    # 1.2 m from the doorway on the same wall, with only a window's hole near it, stays a door
+    # where it was predicted (its hole was not found), and a window further than HOLE_REACH
+    # from any hole keeps the model's values.
+    rng = np.random.default_rng(2)
+    xyz, walls = _box_room(rng, door=(2.6, 3.4, 1.0, 2.0))  # the helper's "door" is any hole in the south wall
+    window = Window(2000, 0, -1, (2.1, 0.0, 1.4), 0.6, 0.7)
+    far_window = Window(2001, 2, -1, (2.0, 3.0, 1.4), 0.6, 0.7)  # the north wall has no hole
+    refined, report = refine_scene(Scene(walls=walls, windows=[window, far_window]), xyz)
+    got = {w.id: w for w in refined.windows}
+    assert got[2000].position[0] == pytest.approx(3.0, abs=0.02) and got[2000].position[1] == pytest.approx(0.0, abs=0.01)
+    assert got[2000].width == pytest.approx(0.8, abs=0.03) and got[2000].height == pytest.approx(1.0, abs=0.03)
+    assert got[2000].position[2] == pytest.approx(1.5, abs=0.02) and confidence(got[2000]) > 0.5
+    assert got[2001].position[:2] == pytest.approx(far_window.position[:2], abs=1e-3)  # nothing to snap to
+    assert got[2001].width == pytest.approx(far_window.width, abs=1e-3) and confidence(got[2001]) < 0.5
+    door = Door(1000, 0, -1, (1.6, 0.0, 1.0), 0.8, 2.0)
+    refined, _ = refine_scene(Scene(walls=walls, doors=[door]), xyz)
+    assert refined.doors[0].position[0] == pytest.approx(1.6, abs=0.05)  # a window's hole is no door's
+
+
 def test_refinement_brings_perturbed_ground_truth_close_on_a_synthetic_scene():
     synth = generate_scene(1_500_200)
     rng = np.random.default_rng(2)

@@ -1,0 +1,262 @@
+"""The holes in a wall's face: where the scan shows the wall open, and whether the hole
+goes through it.
+
+Each wall's face points (within FACE_BAND of its line) are binned into an image along
+the wall × up. A door's hole is a run of columns empty from the floor to at least
+DOOR_MIN_TOP; a window's a run of columns empty over a stretch with wall below and above
+it (grown sideways over columns whose wall below the sill is hidden). No hole counts
+unless it goes through the wall: its reveal shows behind the face (jambs, head, sill),
+or, where the reveal was not seen, the face's points edge it square on all four sides —
+a stretch of wall the scan missed is round-edged or ragged, and one furniture hid has
+the furniture in front. On a sparsely seen face the reveals alone outline the windows.
+
+Both users read the same holes: the geometric method takes every hole as an opening,
+the refinement looks for the hole nearest an opening the network placed roughly.
+Each returns boxes (s0, s1, z0, z1): along the wall from its first corner, and height.
+numpy only.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from .. import geometry
+from ..language import Wall
+from .grid import PointGrid
+from .openings import FACE_BAND
+
+DOOR_MIN_TOP = 1.8  # m above the floor: a door's hole reaches at least this high
+DOOR_WIDTH = (0.6, 2.0)  # m
+WINDOW_WIDTH = (0.35, 3.0)  # m
+WINDOW_MIN_HEIGHT = 0.35  # m
+FRAMED = 0.4  # share of the ring of cells around a window's hole that must have points
+SHADOW = 0.5  # a hole whose cells are this often covered by points in front of the wall is hidden, not open
+FRONT = (0.05, 1.2)  # m in front of the face (into the room) that can hide it
+REVEAL_DEPTH = (0.03, 0.35)  # m behind the face: where an opening's reveal (its faces through the wall) lies
+REVEAL_EDGE = 0.06  # m: a reveal's points lie this close to the hole's edges
+REVEAL_MIN = 8  # points
+REVEAL_BIN = 0.05  # m: resolution along the wall of the points behind its face
+OPEN_SHARE = 0.3  # a window's face holds at most this share of the density beside it
+STRAIGHT_AT = (0.15, 0.5, 0.85)  # of a hole's height (and width): where its edges are read
+STRAIGHT_BAND = 0.04  # m: the points this close to each reading's line take part
+STRAIGHT_TOLERANCE = (0.05, 0.03)  # m, and share of the hole's size: how far the readings of one edge may differ
+
+Box = tuple[float, float, float, float]
+
+
+def wall_holes(grid: PointGrid, wall: Wall) -> list[tuple[str, Box]]:
+    """("door" | "window", box) of every hole through the wall: those of its face image,
+    then the windows its reveals outline (the same window may be in both)."""
+    return image_holes(grid, wall) + [("window", box) for box in reveal_windows(grid, wall)]
+
+
+def face_points(grid: PointGrid, wall: Wall):
+    """(s, z, d) of the points near the wall's line (d: towards the room, the wall's left)."""
+    a, b = np.array(wall.a[:2]), np.array(wall.b[:2])
+    u, length = geometry.wall_vector(wall)
+    xyz = grid.xyz[grid.near_segment(a, b, FRONT[1] + 0.05)]
+    rel = xyz[:, :2] - a
+    s, d = rel @ u, rel @ np.array([-u[1], u[0]])
+    keep = (s > 0) & (s < length)
+    return s[keep], xyz[keep, 2], d[keep], length
+
+
+def image_holes(grid: PointGrid, wall: Wall) -> list[tuple[str, Box]]:
+    s, z, d, length = face_points(grid, wall)
+    base = geometry.wall_base(wall)
+    on = np.abs(d) < FACE_BAND
+    if np.count_nonzero(on) < 30 or length < 0.5:
+        return []
+    density = np.count_nonzero(on) / (length * wall.height)
+    cell = float(np.clip(math.sqrt(4.0 / max(density, 1e-6)), 0.04, 0.15))
+    nu, nz = max(1, int(length / cell)), max(1, int(wall.height / cell))
+    occupied = _image(s[on], z[on] - base, nu, nz, cell)
+    front = (d > FRONT[0]) & (d < FRONT[1])
+    hidden = _image(s[front], z[front] - base, nu, nz, cell)
+    holes = []
+    door_rows = max(1, int(DOOR_MIN_TOP / cell))
+    door_cols = ~occupied[:, 1:door_rows].any(1)  # empty from just above the floor to DOOR_MIN_TOP
+    for k0, k1 in _runs(door_cols):
+        width = (k1 - k0) * cell
+        if DOOR_WIDTH[0] <= width <= DOOR_WIDTH[1]:
+            tops = [np.argmax(occupied[k, door_rows:]) + door_rows if occupied[k, door_rows:].any() else nz
+                    for k in range(k0, k1)]
+            top = float(np.median(tops)) * cell
+            box = (k0 * cell, k1 * cell, base, base + top)
+            # An open leaf can stand in front of a door, so what hides a door is not asked: its reveal is.
+            if top < wall.height - 0.02 and (_revealed(s, z, d, *box) or _square_cut(s[on], z[on], *box, door=True)):
+                holes.append(("door", box))
+    window_cols = np.zeros(nu, bool)
+    spans = [None] * nu
+    for k in range(nu):
+        if door_cols[k]:
+            continue
+        span = _longest_gap(occupied[k], hidden[k])
+        if span and (span[1] - span[0]) * cell >= WINDOW_MIN_HEIGHT and span[0] * cell >= 0.2:
+            window_cols[k], spans[k] = True, span
+    for k0, k1 in _runs(window_cols):
+        width = (k1 - k0) * cell
+        if not WINDOW_WIDTH[0] <= width <= WINDOW_WIDTH[1]:
+            continue
+        z0 = float(np.median([spans[k][0] for k in range(k0, k1)])) * cell
+        z1 = float(np.median([spans[k][1] for k in range(k0, k1)])) * cell
+        i0, i1 = int(z0 / cell), max(int(z1 / cell), int(z0 / cell) + 1)
+        k0, k1 = _widened(occupied, k0, k1, i0, i1)
+        if (k1 - k0) * cell > WINDOW_WIDTH[1]:
+            continue
+        box = (k0 * cell, k1 * cell, base + z0, base + z1)
+        if hidden[k0:k1, i0:i1].mean() < SHADOW and _framed(occupied, k0, k1, i0, i1) \
+                and (_revealed(s, z, d, *box) or _square_cut(s[on], z[on], *box)):
+            holes.append(("window", box))
+    return holes
+
+
+def _widened(occupied: np.ndarray, k0: int, k1: int, i0: int, i1: int) -> tuple[int, int]:
+    """The window's columns [k0, k1) grown sideways over columns empty at its height: a
+    column whose wall below the sill is hidden too (a cabinet, a tall sofa in front) has no sill
+    of its own, yet is the same window."""
+    while k0 > 0 and not occupied[k0 - 1, i0:i1].any():
+        k0 -= 1
+    while k1 < len(occupied) and not occupied[k1, i0:i1].any():
+        k1 += 1
+    return k0, k1
+
+
+def reveal_windows(grid: PointGrid, wall: Wall) -> list[Box]:
+    """Windows found from their reveals: behind an outside wall's face there are no points
+    but an opening's jambs, sill, head and frame, so each cluster of them along the wall
+    outlines a window — where the face is open inside it. This finds the windows a
+    sparse face hides from the hole image (its cells must be coarse there). A partition
+    (its other face fills the space behind) shows none."""
+    s, z, d, length = face_points(grid, wall)
+    base = geometry.wall_base(wall)
+    behind = (d < -REVEAL_DEPTH[0]) & (d > -REVEAL_DEPTH[1]) & (z > base + 0.1) & (z < base + wall.height - 0.05)
+    if np.count_nonzero(behind) < REVEAL_MIN or length < 0.5:
+        return []
+    n = max(1, int(length / REVEAL_BIN))
+    filled = np.zeros(n, bool)
+    filled[np.clip((s[behind] / REVEAL_BIN).astype(int), 0, n - 1)] = True
+    if filled.mean() > 0.6:  # something all along behind the face: a partition's other side
+        return []
+    on = np.abs(d) < FACE_BAND
+    found = []
+    for k0, k1 in _runs(_closed(filled, 2)):
+        s0, s1 = k0 * REVEAL_BIN, k1 * REVEAL_BIN
+        mine = behind & (s >= s0) & (s < s1)
+        if np.count_nonzero(mine) < REVEAL_MIN:
+            continue
+        z0, z1 = (float(v) for v in np.quantile(z[mine], [0.03, 0.97]))
+        if not (WINDOW_WIDTH[0] <= s1 - s0 <= WINDOW_WIDTH[1] and z1 - z0 >= WINDOW_MIN_HEIGHT and z0 >= base + 0.2):
+            continue
+        inside, around = densities(s[on], z[on], (s0, s1, z0, z1))
+        if inside < OPEN_SHARE * around:
+            found.append((s0, s1, z0, z1))
+    return found
+
+
+def densities(s, z, box) -> tuple[float, float]:
+    """Points per m² of a face inside the box (clear of its edges) and in the 0.3 m of
+    face either side of it."""
+    s0, s1, z0, z1 = box
+    inside = (s > s0 + REVEAL_EDGE) & (s < s1 - REVEAL_EDGE) & (z > z0 + REVEAL_EDGE) & (z < z1 - REVEAL_EDGE)
+    around = (s > s0 - 0.3) & (s < s1 + 0.3) & (z > z0) & (z < z1) & ~((s > s0) & (s < s1))
+    area_in = max((s1 - s0 - 2 * REVEAL_EDGE) * (z1 - z0 - 2 * REVEAL_EDGE), 1e-6)
+    return np.count_nonzero(inside) / area_in, np.count_nonzero(around) / (0.6 * max(z1 - z0, 1e-6))
+
+
+def _closed(mask: np.ndarray, gap: int) -> np.ndarray:
+    """The mask with runs of at most `gap` False between two Trues filled."""
+    out = mask.copy()
+    idx = np.flatnonzero(mask)
+    for a, b in zip(idx[:-1], idx[1:]):
+        if 1 < b - a <= gap + 1:
+            out[a:b] = True
+    return out
+
+
+def _revealed(s, z, d, s0: float, s1: float, z0: float, z1: float) -> bool:
+    """Whether the hole goes through the wall: a window's reveal (jambs, sill, head, the
+    frame set into it) shows behind the face along the hole's edges. A hole that is only
+    a stretch the scan missed has nothing behind it, or — on a partition — the other
+    face, evenly, not along the edges."""
+    behind = (d < -REVEAL_DEPTH[0]) & (d > -REVEAL_DEPTH[1])
+    inside = behind & (s > s0 - REVEAL_EDGE) & (s < s1 + REVEAL_EDGE) & (z > z0 - REVEAL_EDGE) & (z < z1 + REVEAL_EDGE)
+    centre = inside & (s > s0 + 2 * REVEAL_EDGE) & (s < s1 - 2 * REVEAL_EDGE) \
+        & (z > z0 + 2 * REVEAL_EDGE) & (z < z1 - 2 * REVEAL_EDGE)
+    edge = inside & ~centre
+    area_edge = (s1 - s0 + 2 * REVEAL_EDGE) * (z1 - z0 + 2 * REVEAL_EDGE) \
+        - max(s1 - s0 - 4 * REVEAL_EDGE, 0.0) * max(z1 - z0 - 4 * REVEAL_EDGE, 0.0)
+    area_centre = max(s1 - s0 - 4 * REVEAL_EDGE, 0.0) * max(z1 - z0 - 4 * REVEAL_EDGE, 0.0)
+    n_edge, n_centre = np.count_nonzero(edge), np.count_nonzero(centre)
+    if n_edge < REVEAL_MIN:
+        return False
+    return area_centre == 0.0 or n_edge / area_edge >= 2.0 * n_centre / area_centre
+
+
+def _square_cut(s, z, s0: float, s1: float, z0: float, z1: float, door: bool = False) -> bool:
+    """Whether the face's points edge the hole straight on all four sides: a window is
+    cut square even where its reveal was not seen, and a patch the scan missed (glass,
+    a black or shiny surface, a spot the tracker lost) is round-edged or ragged. The
+    edges are read at three heights and three places across, as the nearest face points
+    to the hole's centre; each side's three readings must agree. A door's bottom is the
+    floor, and not read."""
+    cs, cz = (s0 + s1) / 2, (z0 + z1) / 2
+    width, height = s1 - s0, z1 - z0
+    sides = []
+    for along, across, centre, size, other, floor in ((s, z, cs, width, (z0, z1), False),
+                                                      (z, s, cz, height, (s0, s1), door)):
+        lows, highs = [], []
+        for t in STRAIGHT_AT:
+            at = other[0] + t * (other[1] - other[0])
+            row = along[np.abs(across - at) < STRAIGHT_BAND]
+            below, above = row[row < centre], row[row > centre]
+            if len(above) == 0 or (len(below) == 0 and not floor):
+                return False
+            lows.append(float(below.max()) if not floor else z0)
+            highs.append(float(above.min()))
+        sides += [(lows, size), (highs, size)]
+    return all(max(v) - min(v) <= STRAIGHT_TOLERANCE[0] + STRAIGHT_TOLERANCE[1] * size for v, size in sides)
+
+
+def _framed(occupied: np.ndarray, k0: int, k1: int, i0: int, i1: int) -> bool:
+    """Whether the wall around a hole (one cell wide ring) mostly has points: a window is a
+    hole in a seen wall, not a stretch of wall the scan never saw."""
+    nu, nz = occupied.shape
+    ring = np.zeros_like(occupied)
+    ring[max(k0 - 1, 0):min(k1 + 1, nu), max(i0 - 1, 0):min(i1 + 1, nz)] = True
+    ring[k0:k1, i0:i1] = False
+    return bool(ring.any()) and occupied[ring].mean() >= FRAMED
+
+
+def _image(s, z, nu, nz, cell) -> np.ndarray:
+    image = np.zeros((nu, nz), bool)
+    iu, iz = (s / cell).astype(int), (z / cell).astype(int)
+    keep = (iu >= 0) & (iu < nu) & (iz >= 0) & (iz < nz)
+    image[iu[keep], iz[keep]] = True
+    return image
+
+
+def _runs(mask: np.ndarray) -> list[tuple[int, int]]:
+    """[start, stop) of each run of True."""
+    edges = np.diff(np.r_[0, mask.astype(int), 0])
+    return list(zip(np.flatnonzero(edges == 1), np.flatnonzero(edges == -1)))
+
+
+def _longest_gap(column: np.ndarray, hidden: np.ndarray) -> tuple[int, int] | None:
+    """The longest run of empty cells with points below it (a sill; a tall window may
+    reach the ceiling, so points above are not asked for), of those not mostly hidden by
+    something in front of the wall (a sofa below a window leaves a longer gap)."""
+    best = None
+    for k0, k1 in _runs(~column):
+        if hidden[k0:k1].mean() >= SHADOW:
+            continue
+        if k0 > 0 and (best is None or k1 - k0 > best[1] - best[0]):
+            best = (k0, k1)
+    return best
+
+
+def face_density(grid: PointGrid, wall: Wall) -> float:
+    s, z, d, length = face_points(grid, wall)
+    return np.count_nonzero(np.abs(d) < FACE_BAND) / max(length * wall.height, 1e-6)
