@@ -49,7 +49,7 @@ def blender_ext_tool() -> Path:
 def _run(command: list, what: str) -> str:
     result = subprocess.run([str(c) for c in command], capture_output=True, text=True)
     if result.returncode != 0:
-        lines = [l for l in (result.stderr + result.stdout).splitlines() if l.strip()]
+        lines = [line for line in (result.stderr + result.stdout).splitlines() if line.strip()]
         # The last meaningful line of the tool says why; keep the report to one line.
         reason = lines[-1].strip() if lines else f"exit status {result.returncode}"
         raise BuildError(f"{what} failed: {reason}")

@@ -28,6 +28,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass, field
+from typing import TYPE_CHECKING
 
 import numpy as np
 
@@ -35,6 +36,9 @@ from ..geometry import transform_scene, yaw_translation
 from ..language import Scene
 from . import codec
 from .features import SHIFT, VoxelInput, voxel_input
+
+if TYPE_CHECKING:  # the scene half of this module runs without torch (the dataset tools)
+    import torch
 
 EVAL_SEED_START = 1_000_000  # synthetic seeds >= this are reserved for evaluation, never trained on
 TRAIN_SEEDS = (0, EVAL_SEED_START)  # [first, stop) of the seeds --synthetic draws from
