@@ -3,7 +3,8 @@
 The holes are the refinement's (`refine.holes`: a face image's empty runs that go
 through the wall). On a partition the other face must be open there too. Each
 candidate is then fitted exactly as the refinement fits a predicted opening
-(`refine.openings.fit_opening`), and kept only if that finds its edges; of two that
+(`refine.openings.fit_opening`), and kept only if that finds its edges and the fitted
+rectangle still has an opening's size; of two that
 overlap, a door stands before a window, and the better-fitted window before the
 other. An opening seen from both sides of a partition is one opening. numpy only.
 """
@@ -18,7 +19,8 @@ from .. import geometry
 from ..language import DOOR_ID_BASE, WINDOW_ID_BASE, Door, Scene, Wall, Window
 from ..refine import with_confidence
 from ..refine.grid import PointGrid
-from ..refine.holes import OPEN_SHARE, REVEAL_DEPTH, densities, face_density, face_points, wall_holes
+from ..refine.holes import (DOOR_WIDTH, OPEN_SHARE, REVEAL_DEPTH, WINDOW_MIN_HEIGHT, WINDOW_WIDTH, densities,
+                            face_density, face_points, wall_holes)
 from ..refine.openings import FACE_BAND, fit_opening
 
 PARTITION_DEPTH = 0.4  # m: a parallel wall this close behind a face is the partition's other face
@@ -53,7 +55,7 @@ def find_openings(scene: Scene, xyz: np.ndarray) -> Scene:
         wall = walls[attached.wall0_id]
         density = face_density(grid, wall)
         fit = fit_opening(grid, attached, wall, behind, density)
-        if fit.edges_found >= 3:
+        if fit.edges_found >= 3 and _plausible(fit.opening):
             openings.append(with_confidence(fit.opening, 0.25 * fit.edges_found * fit.emptiness))
     kept: list = []
     # Of two that overlap, a door (a hole from the floor is the surer sign), else the surer fit.
@@ -64,6 +66,14 @@ def find_openings(scene: Scene, xyz: np.ndarray) -> Scene:
     found = Scene(walls=list(scene.walls), doors=[o for o in kept if isinstance(o, Door)],
                   windows=[o for o in kept if isinstance(o, Window)], bboxes=list(scene.bboxes))
     return without_overlaps(found)
+
+
+def _plausible(o) -> bool:
+    """Whether a fitted opening still has a door's or a window's size: the fit may find a
+    hole's edges beyond the image's run (a stretch of missing wall beside it)."""
+    if isinstance(o, Door):
+        return DOOR_WIDTH[0] <= o.width <= DOOR_WIDTH[1]
+    return WINDOW_WIDTH[0] <= o.width <= WINDOW_WIDTH[1] and o.height >= WINDOW_MIN_HEIGHT
 
 
 def _faces_behind(wall: Wall, walls: list[Wall]) -> list[float]:
