@@ -92,7 +92,7 @@ def reconstruct(xyz: np.ndarray) -> tuple[Scene, GeometricReport]:
     if not loops:
         report.notes.append("no closed room found in the points: walls only")
     scene = Scene(walls=walls)
-    scene, _ = refine_scene(scene, xyz, RefineOptions(band=0.08, measured_directions=True))
+    scene, _ = refine_scene(scene, xyz, RefineOptions(band=0.08, measured=True))
     if loops:  # walls of rooms stand on the room's floor and reach its ceiling
         level = {w.id: (w.a[2], w.height) for w in walls}
         scene = Scene(walls=[replace(w, a=(*w.a[:2], level[w.id][0]), b=(*w.b[:2], level[w.id][0]), height=level[w.id][1])

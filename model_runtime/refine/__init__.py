@@ -44,8 +44,8 @@ class RefineOptions:
     min_points: int = 30  # fewer points near a wall than this: the wall keeps the model's values
     use_open3d: bool = False  # let open3d's RANSAC propose each wall's plane
     only: set[int] | None = None  # refine just these entity ids (walls and openings); the others stay
-    measured_directions: bool = False  # the walls' directions come from the points (the geometric method):
-    # search along them, not along the main axes a few degrees away (a sheared plan's walls)
+    measured: bool = False  # the walls were measured from the points (the geometric method): search along
+    # their own directions, not the main axes a few degrees away (a sheared plan's walls), and prefer thin surfaces
 
 
 @dataclass
@@ -71,9 +71,10 @@ def refine_scene(scene: Scene, xyz: np.ndarray, options: RefineOptions | None = 
     grid = PointGrid(xyz)
     axis = main_axis(scene.walls)
     sides = geometry.interior_sides(scene.walls, geometry.find_rooms(scene.walls))
-    search_axis = None if opts.measured_directions else axis
+    search_axis = None if opts.measured else axis
     supports = [fit_wall(grid, w, band=opts.band, min_points=opts.min_points, axis=search_axis, interior=sides.get(w.id, 0),
-                         use_open3d=opts.use_open3d) if chosen(w) else NO_SUPPORT for w in scene.walls]
+                         use_open3d=opts.use_open3d, prefer_thin=opts.measured) if chosen(w) else NO_SUPPORT
+                for w in scene.walls]
     separate_partition_faces(grid, scene.walls, supports, min_points=opts.min_points)
     consistent_directions(supports, axis)
     held = {i for i, w in enumerate(scene.walls) if not chosen(w)}

@@ -27,6 +27,7 @@ PARTITION = (0.06, 0.32)  # m: two parallel faces this far apart can be the two 
 COLLAPSED = 0.03  # m: two walls fitted this close to each other were fitted to one face
 COVERAGE_CELL = 0.2  # m: cells of a wall's surface counted as seen or not
 MAX_FIT_POINTS = 1500
+THIN = 0.01  # m: with prefer_thin, a surface's score is × exp(-½ (fit RMS / this)²)
 
 
 @dataclass
@@ -70,11 +71,16 @@ def main_axis(walls: list[Wall]) -> float:
 
 
 def fit_wall(grid: PointGrid, wall: Wall, *, band: float, min_points: int, axis: float | None = None,
-             interior: int = 0, use_open3d: bool = False) -> WallSupport:
+             interior: int = 0, use_open3d: bool = False, prefer_thin: bool = False) -> WallSupport:
     """The line of the surface nearest the predicted wall, fitted robustly: the predicted
     direction (on the scene's main axes if it is within PRE_SNAP of them), the clear
     surfaces across it (`candidate_offsets`), each fitted (`_fit_from`), and of those
-    the one that covers the wall best, the nearer preferred."""
+    the one that covers the wall best, the nearer preferred. With `prefer_thin` (a wall
+    measured from the points, so every candidate lies within a few centimetres of its
+    face) the tighter fit is preferred too: a wall face is thin, while a cabinet against
+    it spreads points from its front back to the wall (its sides, its top), and the
+    densest stretch of that spread can outnumber a face seen only beside the cabinet.
+    A predicted wall's band is wide, and there the nearest surface is the surer sign."""
     a, b, length, u, n = _frame(wall)
     if length <= 0:
         return NO_SUPPORT
@@ -112,6 +118,8 @@ def fit_wall(grid: PointGrid, wall: Wall, *, band: float, min_points: int, axis:
         if support.fit is None:
             continue
         score = surface_coverage(support, support.fit.point, length, base, wall.height) * (1 - 0.5 * abs(offset) / band)
+        if prefer_thin:
+            score *= math.exp(-0.5 * (support.fit.rms / THIN) ** 2)
         if interior:  # of a partition's two faces, the one on the room's side is the room's wall
             if any(PARTITION[0] < interior * (offset - o) < PARTITION[1] for o in offsets):
                 score *= 1.5

@@ -337,3 +337,28 @@ def test_a_fitted_opening_must_keep_an_openings_size():
     assert not _plausible(Window(2000, 0, -1, (0.0, 0.0, 1.5), 0.2, 1.0))  # a slit beside a window
     assert not _plausible(Window(2000, 0, -1, (0.0, 0.0, 1.5), 1.0, 0.2))
     assert _plausible(Window(2000, 0, -1, (0.0, 0.0, 1.5), 1.2, 1.0))
+
+
+def test_a_wall_behind_a_cabinet_is_fitted_to_its_thin_face_not_the_cabinets_spread(tmp_path, monkeypatch):
+    # A generated hard scene (a development seed, not a benchmark's): its wall 7 is seen
+    # only beside a 24 cm deep cabinet, whose sides and top spread points over the depth
+    # between its front and the wall as densely as the thin face shows. Read from the
+    # dataset's file as `predict` reads it.
+    import model_runtime.refine.walls as refine_walls
+    from model_runtime.pointcloud import read_cloud, write_semidense_csv
+    from model_runtime.predict import predict_scan
+    synth = generate_scene(3_200_010, randomize_frame=True, difficulty="hard")
+    path = tmp_path / "scan.csv.gz"
+    write_semidense_csv(path, synth.xyz, synth.inv_dist_std, synth.dist_std)
+    cloud = read_cloud(path)
+    truth = synth.scene.wall_by_id()[7]
+
+    def offset_of_nearest_parallel_wall() -> float:
+        scene, _ = predict_scan(cloud, method="geometric")
+        middles = [np.r_[(np.array(w.a[:2]) + np.array(w.b[:2])) / 2, 0.0] for w in scene.walls
+                   if geometry.are_parallel(w, truth)]
+        return min(abs(geometry.offset_on_wall(m, truth)[1]) for m in middles)
+
+    assert offset_of_nearest_parallel_wall() < 0.03
+    monkeypatch.setattr(refine_walls, "THIN", 1e9)  # the tighter fit not preferred: the spread's densest stretch
+    assert offset_of_nearest_parallel_wall() > 0.05
