@@ -44,6 +44,7 @@ from .rooms import ceiling_map, face_lines, free_walls, room_cells, room_loops, 
 CEILING_ABOVE = 1.8  # m: no ceiling is lower
 CEILING_SHARE = 0.3  # of the strongest level above CEILING_ABOVE, for the highest to be the ceiling
 FREE_WALL_CONFIDENCE = 0.3  # a wall of no room is kept only if the points cover this much of it
+MEASURED_BAND = 0.14  # m: how far from a measured face line the refinement looks for its surface
 
 
 @dataclass
@@ -92,7 +93,7 @@ def reconstruct(xyz: np.ndarray) -> tuple[Scene, GeometricReport]:
     if not loops:
         report.notes.append("no closed room found in the points: walls only")
     scene = Scene(walls=walls)
-    scene, _ = refine_scene(scene, xyz, RefineOptions(band=0.08, measured=True))
+    scene, _ = refine_scene(scene, xyz, RefineOptions(band=MEASURED_BAND, measured=True))
     if loops:  # walls of rooms stand on the room's floor and reach its ceiling
         level = {w.id: (w.a[2], w.height) for w in walls}
         scene = Scene(walls=[replace(w, a=(*w.a[:2], level[w.id][0]), b=(*w.b[:2], level[w.id][0]), height=level[w.id][1])

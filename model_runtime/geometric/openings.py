@@ -24,6 +24,7 @@ from ..refine.holes import (DOOR_WIDTH, OPEN_SHARE, REVEAL_DEPTH, WINDOW_MIN_HEI
 from ..refine.openings import FACE_BAND, fit_opening
 
 PARTITION_DEPTH = 0.4  # m: a parallel wall this close behind a face is the partition's other face
+DOOR_MAX_HEIGHT = 3.0  # m: a taller hole from the floor is a passage or a stretch of missing wall, no door
 MIN_FACE_DENSITY = 10.0  # points per m²: a face seen more sparsely tells nothing of its holes
 
 
@@ -72,7 +73,7 @@ def _plausible(o) -> bool:
     """Whether a fitted opening still has a door's or a window's size: the fit may find a
     hole's edges beyond the image's run (a stretch of missing wall beside it)."""
     if isinstance(o, Door):
-        return DOOR_WIDTH[0] <= o.width <= DOOR_WIDTH[1]
+        return DOOR_WIDTH[0] <= o.width <= DOOR_WIDTH[1] and o.height <= DOOR_MAX_HEIGHT
     return WINDOW_WIDTH[0] <= o.width <= WINDOW_WIDTH[1] and o.height >= WINDOW_MIN_HEIGHT
 
 

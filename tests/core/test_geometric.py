@@ -333,6 +333,7 @@ def test_a_fitted_opening_must_keep_an_openings_size():
     from model_runtime.language import Door, Window
     # The Aria walk's floor-to-ceiling passage fitted as a 2.2 m wide, 6.4 m high "door".
     assert not _plausible(Door(1000, 0, -1, (0.0, 0.0, 3.2), 2.2, 6.4))
+    assert not _plausible(Door(1000, 0, -1, (0.0, 0.0, 2.9), 1.9, 5.8))  # as wide as a door, not as high
     assert _plausible(Door(1000, 0, -1, (0.0, 0.0, 1.3), 0.9, 2.56))  # the lidar room's tall doorway
     assert not _plausible(Window(2000, 0, -1, (0.0, 0.0, 1.5), 0.2, 1.0))  # a slit beside a window
     assert not _plausible(Window(2000, 0, -1, (0.0, 0.0, 1.5), 1.0, 0.2))
