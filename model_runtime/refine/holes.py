@@ -53,7 +53,8 @@ def wall_holes(grid: PointGrid, wall: Wall) -> list[tuple[str, Box]]:
 
 
 def face_points(grid: PointGrid, wall: Wall):
-    """(s, z, d) of the points near the wall's line (d: towards the room, the wall's left)."""
+    """(s, z, d, length): the points near the wall's line, along it from its first corner,
+    height, and across it (d: towards the room, the wall's left); and the wall's length."""
     a, b = np.array(wall.a[:2]), np.array(wall.b[:2])
     u, length = geometry.wall_vector(wall)
     xyz = grid.xyz[grid.near_segment(a, b, FRONT[1] + 0.05)]
@@ -64,6 +65,8 @@ def face_points(grid: PointGrid, wall: Wall):
 
 
 def image_holes(grid: PointGrid, wall: Wall) -> list[tuple[str, Box]]:
+    """("door" | "window", box) of the holes the wall's face image shows that go through it.
+    The image's cells are sized to the face's density (about four points each, 4–15 cm)."""
     s, z, d, length = face_points(grid, wall)
     base = geometry.wall_base(wall)
     on = np.abs(d) < FACE_BAND
@@ -258,5 +261,6 @@ def _longest_gap(column: np.ndarray, hidden: np.ndarray) -> tuple[int, int] | No
 
 
 def face_density(grid: PointGrid, wall: Wall) -> float:
+    """Points per m² on the wall's face."""
     s, z, d, length = face_points(grid, wall)
     return np.count_nonzero(np.abs(d) < FACE_BAND) / max(length * wall.height, 1e-6)
