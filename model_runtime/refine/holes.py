@@ -70,7 +70,7 @@ def image_holes(grid: PointGrid, wall: Wall) -> list[tuple[str, Box]]:
     s, z, d, length = face_points(grid, wall)
     base = geometry.wall_base(wall)
     on = np.abs(d) < FACE_BAND
-    if np.count_nonzero(on) < 30 or length < 0.5:
+    if np.count_nonzero(on) < 30 or length < 0.5 or wall.height <= 0:
         return []
     density = np.count_nonzero(on) / (length * wall.height)
     cell = float(np.clip(math.sqrt(4.0 / max(density, 1e-6)), 0.04, 0.15))

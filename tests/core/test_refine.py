@@ -214,3 +214,15 @@ def test_a_dense_scan_is_thinned_the_same_way_every_run_and_fits_as_well():
     assert first == again
     for got, want in zip(first.walls, truth):
         assert math.dist(got.a[:2], want.a[:2]) < 0.01 and math.dist(got.b[:2], want.b[:2]) < 0.01
+
+
+@pytest.mark.parametrize("wall", [Wall(0, (1.0, 1.0, 0.0), (1.0, 1.0, 0.0), 2.5),  # no length
+                                  Wall(0, (0.0, 0.0, 0.0), (4.0, 0.0, 0.0), 0.0),  # no height
+                                  Wall(0, (0.0, 0.0, 0.0), (4.0, 0.0, 0.0), 2.5)])
+@pytest.mark.parametrize("points", [np.zeros((0, 3)), np.full((10, 3), np.nan), "room"])
+def test_the_holes_of_a_degenerate_wall_or_an_empty_scan_are_none(wall, points):
+    from model_runtime.refine.grid import PointGrid
+    from model_runtime.refine.holes import wall_holes
+    if isinstance(points, str):
+        points, _ = _box_room(np.random.default_rng(7))  # a closed room: its south wall has no hole
+    assert wall_holes(PointGrid(points), wall) == []
