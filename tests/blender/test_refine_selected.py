@@ -315,3 +315,26 @@ def test_the_command_line_takes_no_refine(addon):
     parser = addon.cli.build_parser()
     assert parser.parse_args(["reconstruct", "scan.ply", "-o", "room.glb"]).refine
     assert not parser.parse_args(["reconstruct", "scan.ply", "-o", "room.glb", "--no-refine"]).refine
+
+
+@pytest.mark.parametrize("window_id", [2002, 2003])
+def test_refine_selected_snaps_a_window_dragged_along_its_wall_back_onto_its_hole(addon, build_room, synth,
+                                                                                 scan, window_id, capfd):
+    # The artist drags a window 0.7 m along its wall (as the network often places one): the
+    # fit around that place finds the wall's edge of the hole, not the hole; the refinement
+    # looks along the wall for the nearest window hole and takes it.
+    true = {w.id: w for w in synth.scene.windows}[window_id]
+    wall = synth.scene.wall_by_id()[true.wall0_id]
+    a, b = np.array(wall.a[:2]), np.array(wall.b[:2])
+    along = (b - a) / np.linalg.norm(b - a)
+    coll = build_room(language.format(synth.scene), name="flat.txt")
+    objects(coll, "WINDOW")[window_id].location.xy += Vector(along * 0.7)
+    moved = {w.id: w for w in read_back(addon).windows}[window_id]
+    assert math.dist(moved.position[:2], true.position[:2]) == pytest.approx(0.7, abs=1e-3)
+    select(objects(coll, "WINDOW")[window_id])
+
+    assert refine_selected() == {"FINISHED"}
+    assert "Refined 0 walls, 1 opening" in capfd.readouterr().out
+    got = {w.id: w for w in read_back(addon).windows}[window_id]
+    assert math.dist(got.position[:2], true.position[:2]) < 3 * CM
+    assert got.width == pytest.approx(true.width, abs=3 * CM) and got.height == pytest.approx(true.height, abs=3 * CM)
