@@ -19,8 +19,8 @@ from .. import geometry
 from ..language import DOOR_ID_BASE, WINDOW_ID_BASE, Door, Scene, Wall, Window
 from ..refine import with_confidence
 from ..refine.grid import PointGrid
-from ..refine.holes import (DOOR_WIDTH, OPEN_SHARE, REVEAL_DEPTH, WINDOW_MIN_HEIGHT, WINDOW_WIDTH, densities,
-                            face_density, face_points, wall_holes)
+from ..refine.holes import (DOOR_WIDTH, OPEN_SHARE, REVEAL_DEPTH, WINDOW_MIN_HEIGHT, WINDOW_WIDTH, box_shape,
+                            densities, face_density, face_points, wall_holes)
 from ..refine.openings import FACE_BAND, fit_opening
 
 PARTITION_DEPTH = 0.4  # m: a parallel wall this close behind a face is the partition's other face
@@ -39,13 +39,9 @@ def find_openings(scene: Scene, xyz: np.ndarray) -> Scene:
         if behind:
             face = face_points(grid, wall)
             holes = [(kind, box) for kind, box in holes if not any(_closed_at(face, d, box) for d in behind)]
-        for kind, (s0, s1, z0, z1) in holes:
-            a, u = np.array(wall.a[:2]), geometry.wall_vector(wall)[0]
-            xy = a + u * (s0 + s1) / 2
+        for kind, box in holes:
             cls, group, base = (Door, doors, DOOR_ID_BASE) if kind == "door" else (Window, windows, WINDOW_ID_BASE)
-            candidate = cls(id=base + len(group), wall0_id=wall.id, wall1_id=-1,
-                            position=(float(xy[0]), float(xy[1]), (z0 + z1) / 2), width=s1 - s0, height=z1 - z0)
-            group.append(candidate)
+            group.append(cls(id=base + len(group), wall0_id=wall.id, wall1_id=-1, **box_shape(wall, box)))
     walls = scene.wall_by_id()
     openings = []
     for o in _one_per_hole(doors, walls) + _one_per_hole(windows, walls):

@@ -26,7 +26,7 @@ import numpy as np
 from .. import geometry
 from ..language import Door, Scene, Wall, validate
 from .grid import PointGrid, within_extent
-from .holes import wall_holes
+from .holes import box_shape, wall_holes
 from .openings import OpeningFit, fit_opening, wall_axes
 from .walls import (NO_SUPPORT, WallSupport, consistent_directions, fit_wall, main_axis, refine_walls,
                     separate_partition_faces, surface_coverage)
@@ -131,12 +131,10 @@ def _fit_near(grid: PointGrid, opening, wall: Wall, behind: Wall | None, density
     kind = "door" if isinstance(opening, Door) else "window"
     a, u, _ = wall_axes(wall)
     predicted = float((np.array(opening.position[:2]) - a) @ u)
-    near = sorted((abs((s0 + s1) / 2 - predicted), (s0, s1, z0, z1)) for k, (s0, s1, z0, z1) in holes[wall.id]
-                  if k == kind and abs((s0 + s1) / 2 - predicted) <= HOLE_REACH)
-    for _, (s0, s1, z0, z1) in near:
-        xy = a + u * (s0 + s1) / 2
-        there = replace(opening, position=(float(xy[0]), float(xy[1]), (z0 + z1) / 2), width=s1 - s0, height=z1 - z0)
-        moved = fit_opening(grid, there, wall, behind, density)
+    near = sorted((abs((box[0] + box[1]) / 2 - predicted), box) for k, box in holes[wall.id]
+                  if k == kind and abs((box[0] + box[1]) / 2 - predicted) <= HOLE_REACH)
+    for _, box in near:
+        moved = fit_opening(grid, replace(opening, **box_shape(wall, box)), wall, behind, density)
         if moved.edges_found >= 3:
             return moved if moved.edges_found > fit.edges_found else fit
     return fit

@@ -52,6 +52,14 @@ def wall_holes(grid: PointGrid, wall: Wall) -> list[tuple[str, Box]]:
     return image_holes(grid, wall) + [("window", box) for box in reveal_windows(grid, wall)]
 
 
+def box_shape(wall: Wall, box: Box) -> dict:
+    """The opening a hole's box stands for, as Door/Window fields: position (its centre,
+    on the wall's line), width and height."""
+    s0, s1, z0, z1 = box
+    xy = np.array(wall.a[:2]) + geometry.wall_vector(wall)[0] * (s0 + s1) / 2
+    return {"position": (float(xy[0]), float(xy[1]), (z0 + z1) / 2), "width": s1 - s0, "height": z1 - z0}
+
+
 def face_points(grid: PointGrid, wall: Wall):
     """(s, z, d, length): the points near the wall's line, along it from its first corner,
     height, and across it (d: towards the room, the wall's left); and the wall's length."""

@@ -76,8 +76,8 @@ def fit_wall(grid: PointGrid, wall: Wall, *, band: float, min_points: int, axis:
     direction (on the scene's main axes if it is within PRE_SNAP of them), the clear
     surfaces across it (`candidate_offsets`), each fitted (`_fit_from`), and of those
     the one that covers the wall best, the nearer preferred. With `prefer_thin` (a wall
-    measured from the points, so every candidate lies within a few centimetres of its
-    face) the tighter fit is preferred too: a wall face is thin, while a cabinet against
+    measured from the points, so every candidate lies within the narrow band of its
+    measured face) the tighter fit is preferred too: a wall face is thin, while a cabinet against
     it spreads points from its front back to the wall (its sides, its top), and the
     densest stretch of that spread can outnumber a face seen only beside the cabinet.
     A predicted wall's band is wide, and there the nearest surface is the surer sign."""
