@@ -33,6 +33,8 @@ EMPTY = 0.3  # a stretch of wall is without points if fewer of its bins than thi
 MIN_POINTS = 12
 SPAN = 0.6  # share of the cut's length (in SPAN_BIN bins) that its points must cover
 SPAN_BIN = 0.1  # m
+DIAGONAL_ANGLES = (16.0, 74.0)  # degrees from a wall's normal: the directions a cut may take
+DIAGONAL_STEP = 2.0  # degrees
 
 
 def _coverage(top: np.ndarray, p: np.ndarray, q: np.ndarray) -> float:
@@ -71,8 +73,8 @@ def _cut(top: np.ndarray, before: np.ndarray, corner: np.ndarray, after: np.ndar
     pts = np.c_[back[inside], into[inside]]
     if len(pts) < MIN_POINTS:
         return None
-    centre, inliers = pts.mean(0), np.ones(len(pts), bool)
-    for _ in range(4):  # total least squares, then again on the points near the line
+    inliers = _strongest_diagonal(pts)
+    for _ in range(4):  # total least squares on the points near the line, and again
         if np.count_nonzero(inliers) < MIN_POINTS:
             return None
         centre = pts[inliers].mean(0)
@@ -98,6 +100,23 @@ def _cut(top: np.ndarray, before: np.ndarray, corner: np.ndarray, after: np.ndar
     if _coverage(top, start, corner) >= EMPTY or _coverage(top, corner, end) >= EMPTY:
         return None  # the walls go on into the corner: the points inside it are something else
     return start, end
+
+
+def _strongest_diagonal(pts: np.ndarray) -> np.ndarray:
+    """Which of the points lie on the diagonal line that holds the most of them (a Hough
+    vote over the diagonal directions, within BAND of each line). The corner's box holds
+    more than the diagonal (heavy-tailed noise off both walls, a shelf's top), and a fit
+    to all of them leans toward the rest."""
+    best, most = np.zeros(len(pts), bool), 0
+    for angle in np.radians(np.arange(DIAGONAL_ANGLES[0], DIAGONAL_ANGLES[1] + 1e-9, DIAGONAL_STEP)):
+        offset = pts @ np.array([np.cos(angle), np.sin(angle)])
+        for shift in (0.0, BAND):  # bins of both phases, so a line on a bin's edge is not split
+            bins = np.floor((offset + shift) / (2 * BAND)).astype(np.int64)
+            bins -= bins.min()
+            counts = np.bincount(bins)
+            if counts.max() > most:
+                best, most = bins == int(np.argmax(counts)), int(counts.max())
+    return best
 
 
 def cut_corners(loops, top: np.ndarray):

@@ -310,7 +310,7 @@ def _without_steps(loop, min_edge: float = MIN_EDGE):
         axis = 0 if abs(d_prev[0]) > abs(d_prev[1]) else 1  # the axis the two neighbours run along
         across = 1 - axis
         if d_prev[axis] * d_next[axis] > 0:  # a step: one line for both neighbours
-            if lengths[k - 1] >= lengths[(k + 1) % n]:
+            if _length_on_line(loop, lengths, k, axis, a[across]) >= _length_on_line(loop, lengths, k, axis, b[across]):
                 b[across] = nxt[across] = a[across]
             else:
                 a[across] = prev[across] = b[across]
@@ -324,6 +324,20 @@ def _without_steps(loop, min_edge: float = MIN_EDGE):
             break
         loop = [np.array(p, float) for p in cleaned]
     return [(float(p[0]), float(p[1])) for p in loop]
+
+
+def _length_on_line(loop, lengths, k: int, axis: int, at: float, reach: int = 3) -> float:
+    """How much of the boundary near edge k runs along `axis` on the line at `at`: a
+    window's reveal is a notch, its two steps either side of a stretch of the outer
+    line, and the wall's line is the one its stretches either side of the notch share,
+    however long the notch is beside each of them alone."""
+    n = len(loop)
+    total = 0.0
+    for e in {(k + d) % n for d in range(-reach, reach + 1)}:
+        a, b = loop[e], loop[(e + 1) % n]
+        if abs(a[1 - axis] - at) < 1e-9 and abs(b[1 - axis] - at) < 1e-9:
+            total += lengths[e]
+    return total
 
 
 def _distinct(loop):

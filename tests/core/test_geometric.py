@@ -199,6 +199,10 @@ def test_a_rooms_boundary_loses_its_few_centimetre_steps():
     loop = [(0, 0), (1, 0), (1, -0.05), (2, -0.05), (2, 0), (4, 0), (4, 1), (4.3, 1), (4.3, 1.04), (4, 1.04), (4, 3), (0, 3)]
     assert sorted(_without_steps(loop)) == [(0, 0), (0, 3), (4, 0), (4, 3)]
     assert _without_steps([(0, 0), (4, 0), (4, 0.3), (5, 0.3), (5, 3), (0, 3)]) == [(0, 0), (4, 0), (4, 0.3), (5, 0.3), (5, 3), (0, 3)]
+    # A 6 m wall with a 2.2 m wide window whose reveal is 22 cm deep: the notch is longer
+    # than the wall on either side of it (1.9 m each), but the wall's line is theirs.
+    notch = [(0, 0), (6, 0), (6, 3), (4.1, 3), (4.1, 3.22), (1.9, 3.22), (1.9, 3), (0, 3)]
+    assert sorted(_without_steps(notch)) == [(0, 0), (0, 3), (6, 0), (6, 3)]
 
 
 def test_a_partition_seen_from_one_side_moves_the_other_room_onto_its_own_face():
@@ -232,6 +236,10 @@ def test_a_corner_cut_by_a_diagonal_wall_is_cut():
     square = np.r_[line((0, 0), (5, 0), 500), line((5, 0), (5, 4), 400), line((5, 4), (0, 4), 500),
                    line((0, 4), (0, 0), 400), line((5, 3.2), (4, 4), 130)]
     assert cut_corners([[(0, 0), (5, 0), (5, 4), (0, 4)]], square)[0] == [(0, 0), (5, 0), (5, 4), (0, 4)]
+    # Heavy-tailed noise off both walls fills the corner's box: the diagonal is still found.
+    noise = np.r_[rng.uniform((3.3, 2.5), (4.94, 3.94), (150, 2))]
+    noisy = cut_corners([[(0, 0), (5, 0), (5, 4), (0, 4)]], np.r_[top, noise])[0]
+    assert np.allclose(sorted(noisy), [(0, 0), (0, 4), (4, 4), (5, 0), (5, 3.2)], atol=0.03)
 
 
 def test_a_window_in_a_sparsely_scanned_wall_is_found_from_its_reveal():
