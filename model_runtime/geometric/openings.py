@@ -3,15 +3,18 @@
 The holes are the refinement's (`refine.holes`: a face image's empty runs that go
 through the wall). On a partition the other face must be open there too. Each
 candidate is then fitted exactly as the refinement fits a predicted opening
-(`refine.openings.fit_opening`), and kept only if that finds its edges and the fitted
-rectangle still has an opening's size; of two that
-overlap, a door stands before a window, and the better-fitted window before the
-other. An opening seen from both sides of a partition is one opening. numpy only.
+(`refine.openings.fit_opening`; a hole from the floor as a door is), and kept only if
+that finds its edges and the fitted rectangle still has an opening's size: a hole from
+the floor through an outside wall that is no door's size is a window reaching the
+floor. Of two that overlap, a door stands before a window, and the better fit before
+the other — so an opening seen from both faces of a partition is one opening, fitted
+from the face that shows it best. numpy only.
 """
-
 from __future__ import annotations
 
+
 import math
+from dataclasses import replace
 
 import numpy as np
 
@@ -19,20 +22,21 @@ from .. import geometry
 from ..language import DOOR_ID_BASE, WINDOW_ID_BASE, Door, Scene, Wall, Window
 from ..refine import with_confidence
 from ..refine.grid import PointGrid
-from ..refine.holes import (DOOR_WIDTH, OPEN_SHARE, REVEAL_DEPTH, WINDOW_MIN_HEIGHT, WINDOW_WIDTH, box_shape,
-                            densities, face_density, face_points, wall_holes)
+from ..refine.holes import (OPEN_SHARE, REVEAL_DEPTH, WINDOW_MIN_HEIGHT, WINDOW_WIDTH, box_shape,
+                            densities, face_density, face_points, floor_hole_kind, wall_holes)
 from ..refine.openings import FACE_BAND, fit_opening
 
 PARTITION_DEPTH = 0.4  # m: a parallel wall this close behind a face is the partition's other face
-DOOR_MAX_HEIGHT = 3.0  # m: a taller hole from the floor is a passage or a stretch of missing wall, no door
+BELOW_CEILING = 0.1  # m: a window reaching the floor stops at least this far below the ceiling
+FLOOR_WINDOW_MAX_HEIGHT = 3.5  # m: and is no taller than a storey
+TWIN_REACH = 0.4  # m: an opening seen from both faces of a partition: its two fits' centres are this close
 MIN_FACE_DENSITY = 10.0  # points per m²: a face seen more sparsely tells nothing of its holes
 
 
 def find_openings(scene: Scene, xyz: np.ndarray) -> Scene:
     """The scene's walls with the doors and windows their faces show."""
     grid = PointGrid(xyz)
-    doors: list[Door] = []
-    windows: list[Window] = []
+    candidates: list = []
     for wall in scene.walls:
         holes = wall_holes(grid, wall)  # where the image and a reveal find one window, the better fit stands
         behind = _faces_behind(wall, scene.walls)
@@ -40,37 +44,53 @@ def find_openings(scene: Scene, xyz: np.ndarray) -> Scene:
             face = face_points(grid, wall)
             holes = [(kind, box) for kind, box in holes if not any(_closed_at(face, d, box) for d in behind)]
         for kind, box in holes:
-            cls, group, base = (Door, doors, DOOR_ID_BASE) if kind == "door" else (Window, windows, WINDOW_ID_BASE)
-            group.append(cls(id=base + len(group), wall0_id=wall.id, wall1_id=-1, **box_shape(wall, box)))
+            from_floor = box[2] <= geometry.wall_base(wall) + 1e-6  # fitted as a door is: its bottom is the floor
+            cls, base = (Door, DOOR_ID_BASE) if kind == "door" or from_floor else (Window, WINDOW_ID_BASE)
+            candidates.append(cls(id=base + len(candidates), wall0_id=wall.id, wall1_id=-1, **box_shape(wall, box)))
     walls = scene.wall_by_id()
     openings = []
-    for o in _one_per_hole(doors, walls) + _one_per_hole(windows, walls):
+    for o in candidates:
         attached = geometry.attach_opening(o, scene.walls)
         if attached is None:
             continue
         behind = walls.get(attached.wall1_id) if isinstance(attached, Door) else None
         wall = walls[attached.wall0_id]
-        density = face_density(grid, wall)
-        fit = fit_opening(grid, attached, wall, behind, density)
-        if fit.edges_found >= 3 and _plausible(fit.opening):
-            openings.append(with_confidence(fit.opening, 0.25 * fit.edges_found * fit.emptiness))
+        fit = fit_opening(grid, attached, wall, behind, face_density(grid, wall))
+        found = _as_sized(fit.opening, wall, behind)
+        if fit.edges_found >= 3 and found is not None:
+            openings.append(with_confidence(found, 0.25 * fit.edges_found * fit.emptiness))
     kept: list = []
     # Of two that overlap, a door (a hole from the floor is the surer sign), else the surer fit.
     for o in sorted(openings, key=lambda o: (isinstance(o, Window), -float(o.extra.get("confidence", 0)))):
-        if not geometry.check_openings(Scene(walls=list(scene.walls), doors=[k for k in kept + [o] if isinstance(k, Door)],
-                                             windows=[k for k in kept + [o] if isinstance(k, Window)])):
+        if _twin(o, kept, walls) is None and not geometry.check_openings(
+                Scene(walls=list(scene.walls), doors=[k for k in kept + [o] if isinstance(k, Door)],
+                      windows=[k for k in kept + [o] if isinstance(k, Window)])):
             kept.append(o)
-    found = Scene(walls=list(scene.walls), doors=[o for o in kept if isinstance(o, Door)],
-                  windows=[o for o in kept if isinstance(o, Window)], bboxes=list(scene.bboxes))
+    found = Scene(walls=list(scene.walls),
+                  doors=[replace(o, id=DOOR_ID_BASE + i) for i, o in enumerate(k for k in kept if isinstance(k, Door))],
+                  windows=[replace(o, id=WINDOW_ID_BASE + i) for i, o in enumerate(k for k in kept if isinstance(k, Window))],
+                  bboxes=list(scene.bboxes))
     return without_overlaps(found)
 
 
-def _plausible(o) -> bool:
-    """Whether a fitted opening still has a door's or a window's size: the fit may find a
-    hole's edges beyond the image's run (a stretch of missing wall beside it)."""
-    if isinstance(o, Door):
-        return DOOR_WIDTH[0] <= o.width <= DOOR_WIDTH[1] and o.height <= DOOR_MAX_HEIGHT
-    return WINDOW_WIDTH[0] <= o.width <= WINDOW_WIDTH[1] and o.height >= WINDOW_MIN_HEIGHT
+def _as_sized(o, wall: Wall, behind: Wall | None):
+    """The fitted opening as what its size says it is, or None where it has neither a
+    door's size nor a window's: the fit may find a hole's edges beyond the image's run
+    (a stretch of missing wall beside it). A hole from the floor through an outside wall
+    that is taller than a door, or narrower or wider, is a window that reaches the floor
+    — if it stops below the ceiling and is at most a storey tall: a gap the wall's whole
+    height, or a double-height room's, is a stretch of wall the scan missed."""
+    if isinstance(o, Window):
+        return o if WINDOW_WIDTH[0] <= o.width <= WINDOW_WIDTH[1] and o.height >= WINDOW_MIN_HEIGHT else None
+    kind = floor_hole_kind(o.width, o.height)
+    if kind == "door":
+        return o
+    top = o.position[2] + o.height / 2
+    if kind == "window" and behind is None and o.height <= FLOOR_WINDOW_MAX_HEIGHT \
+            and top <= geometry.wall_base(wall) + wall.height - BELOW_CEILING:
+        return Window(id=WINDOW_ID_BASE, wall0_id=o.wall0_id, wall1_id=-1, position=o.position, width=o.width,
+                      height=o.height, extra=dict(o.extra))
+    return None
 
 
 def _faces_behind(wall: Wall, walls: list[Wall]) -> list[float]:
@@ -97,21 +117,15 @@ def _closed_at(face, offset: float, box) -> bool:
     return around >= MIN_FACE_DENSITY and inside >= OPEN_SHARE * around
 
 
-def _one_per_hole(openings: list, walls: dict[int, Wall]) -> list:
-    """An opening through a partition is seen on both faces: keep one of each pair."""
-    kept: list = []
-    for o in openings:
-        twin = next((k for k in kept if math.dist(k.position[:2], o.position[:2]) < 0.4
-                     and geometry.are_parallel(walls[k.wall0_id], walls[o.wall0_id])), None)
-        if twin is None:
-            kept.append(o)
-    return kept
+def _twin(o, kept: list, walls: dict[int, Wall]):
+    """The kept opening that is `o` seen from the other face of its partition, if any: a
+    window is on one wall, so its twin on the other face overlaps nothing."""
+    return next((k for k in kept if type(k) is type(o) and math.dist(k.position[:2], o.position[:2]) < TWIN_REACH
+                 and geometry.are_parallel(walls[k.wall0_id], walls[o.wall0_id])), None)
 
 
 def without_overlaps(scene: Scene) -> Scene:
     """Openings the validator refuses (overlapping an earlier one on a wall) are left out."""
-    from dataclasses import replace
-
     from ..language import validate
 
     entities = [replace(e, line=i + 1) for i, e in enumerate(scene.entities)]

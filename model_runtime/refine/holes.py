@@ -29,6 +29,7 @@ from .openings import FACE_BAND
 
 DOOR_MIN_TOP = 1.8  # m above the floor: a door's hole reaches at least this high
 DOOR_WIDTH = (0.6, 2.0)  # m
+DOOR_TALLEST = 2.3  # m: a hole from the floor that is taller is a French window (doors are of a standard height)
 WINDOW_WIDTH = (0.35, 3.0)  # m
 WINDOW_MIN_HEIGHT = 0.35  # m
 FRAMED = 0.4  # share of the ring of cells around a window's hole that must have points
@@ -50,6 +51,17 @@ def wall_holes(grid: PointGrid, wall: Wall) -> list[tuple[str, Box]]:
     """("door" | "window", box) of every hole through the wall: those of its face image,
     then the windows its reveals outline (the same window may be in both)."""
     return image_holes(grid, wall) + [("window", box) for box in reveal_windows(grid, wall)]
+
+
+def floor_hole_kind(width: float, height: float) -> str | None:
+    """What a hole through a wall from the floor up is: a door if it has a door's width
+    and height, else a window that reaches the floor (a French window, a narrow
+    full-height light, a glazed wall) if it has a window's width, else nothing."""
+    if DOOR_WIDTH[0] <= width <= DOOR_WIDTH[1] and height <= DOOR_TALLEST:
+        return "door"
+    if WINDOW_WIDTH[0] <= width <= WINDOW_WIDTH[1]:
+        return "window"
+    return None
 
 
 def box_shape(wall: Wall, box: Box) -> dict:
@@ -91,14 +103,15 @@ def image_holes(grid: PointGrid, wall: Wall) -> list[tuple[str, Box]]:
     door_cols = ~occupied[:, 1:door_rows].any(1)  # empty from just above the floor to DOOR_MIN_TOP
     for k0, k1 in _runs(door_cols):
         width = (k1 - k0) * cell
-        if DOOR_WIDTH[0] <= width <= DOOR_WIDTH[1]:
+        if WINDOW_WIDTH[0] <= width <= WINDOW_WIDTH[1]:
             tops = [np.argmax(occupied[k, door_rows:]) + door_rows if occupied[k, door_rows:].any() else nz
                     for k in range(k0, k1)]
             top = float(np.median(tops)) * cell
             box = (k0 * cell, k1 * cell, base, base + top)
+            kind = floor_hole_kind(width, top - cell)  # the image's top is a cell coarse
             # An open leaf can stand in front of a door, so what hides a door is not asked: its reveal is.
-            if top < wall.height - 0.02 and (_revealed(s, z, d, *box) or _square_cut(s[on], z[on], *box, door=True)):
-                holes.append(("door", box))
+            if kind and top < wall.height - 0.02 and (_revealed(s, z, d, *box) or _square_cut(s[on], z[on], *box, door=True)):
+                holes.append((kind, box))
     window_cols = np.zeros(nu, bool)
     spans = [None] * nu
     for k in range(nu):

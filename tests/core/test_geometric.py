@@ -34,12 +34,12 @@ def _window_reveal(rng, x0, x1, z0, z1, depth=0.2, step=0.02):
     return np.concatenate(parts) + rng.normal(0, 0.003, (sum(len(p) for p in parts), 3))
 
 
-def _two_rooms(rng, reveal=True, round_hole=False):
+def _two_rooms(rng, reveal=True, round_hole=False, window=(1.4, 2.6, 0.9, 1.9)):
     """Rooms 4 × 3 m and 3 × 3 m side by side, a 0.15 m partition at x = 4…4.15 with a
-    0.9 m door, a 1.2 × 1.0 m window in the first room's south wall (with its reveal
-    through the wall, unless `reveal` is False); with `round_hole` the south wall has
-    no window but misses a round patch of points there (glass, a shiny surface);
-    ceiling 2.6 m."""
+    0.9 m door, a 1.2 × 1.0 m window (x0, x1, z0, z1) in the first room's south wall
+    (with its reveal through the wall, unless `reveal` is False); with `round_hole` the
+    south wall has no window but misses a round patch of points there (glass, a shiny
+    surface); ceiling 2.6 m."""
     h = 2.6
     parts = []
     door = (1.0, 1.9, -1.0, 2.05)
@@ -49,7 +49,7 @@ def _two_rooms(rng, reveal=True, round_hole=False):
             a, b = corners[k], corners[(k + 1) % 4]
             holes = []
             if r == 0 and k == 0:
-                holes = [(1.4, 2.6, 0.9, 1.9)]  # window
+                holes = [(window[0], window[1], window[2] if window[2] > 0 else -1.0, window[3])]
             if r == 0 and k == 1:
                 holes = [door]
             if r == 1 and k == 3:  # the same door from the other side (this face runs from y=3 to 0)
@@ -64,7 +64,7 @@ def _two_rooms(rng, reveal=True, round_hole=False):
         for z in (0.0, h):
             parts.append(np.c_[gx, gy, np.full(len(gx), z)])
     if reveal:
-        parts.append(_window_reveal(rng, 1.4, 2.6, 0.9, 1.9))
+        parts.append(_window_reveal(rng, *window))
     return np.concatenate(parts)
 
 
@@ -92,6 +92,16 @@ def test_a_round_patch_the_scan_missed_is_no_window_and_a_square_hole_is_one_wit
     scene, _ = reconstruct(_two_rooms(np.random.default_rng(0), reveal=False))
     assert len(scene.windows) == 1  # cut square: a window, though its reveal was not seen
     assert scene.windows[0].width == pytest.approx(1.2, abs=0.04)
+
+
+@pytest.mark.parametrize("x0, x1, z1", [(1.4, 1.9, 2.2), (1.4, 2.4, 2.45)])
+def test_a_hole_from_the_floor_too_narrow_or_too_tall_for_a_door_is_a_window(x0, x1, z1):
+    scene, _ = reconstruct(_two_rooms(np.random.default_rng(0), window=(x0, x1, 0.0, z1)))
+    assert len(scene.doors) == 1 and scene.doors[0].wall1_id != -1  # the partition's door stays a door
+    assert len(scene.windows) == 1
+    window = scene.windows[0]
+    assert window.width == pytest.approx(x1 - x0, abs=0.04) and window.height == pytest.approx(z1, abs=0.04)
+    assert window.position[2] - window.height / 2 == pytest.approx(0.0, abs=0.02)  # it reaches the floor
 
 
 def test_a_synthetic_apartment_gets_most_walls_exactly():
@@ -336,16 +346,27 @@ def test_a_strip_between_two_faces_is_no_room():
     assert labels[1].tolist() == [-1, -1, -1]  # the strip is none
 
 
-def test_a_fitted_opening_must_keep_an_openings_size():
-    from model_runtime.geometric.openings import _plausible
+def test_a_fitted_opening_must_keep_an_openings_size_and_a_hole_from_the_floor_is_named_by_it():
+    from model_runtime.geometric.openings import _as_sized
     from model_runtime.language import Door, Window
-    # The Aria walk's floor-to-ceiling passage fitted as a 2.2 m wide, 6.4 m high "door".
-    assert not _plausible(Door(1000, 0, -1, (0.0, 0.0, 3.2), 2.2, 6.4))
-    assert not _plausible(Door(1000, 0, -1, (0.0, 0.0, 2.9), 1.9, 5.8))  # as wide as a door, not as high
-    assert _plausible(Door(1000, 0, -1, (0.0, 0.0, 1.3), 0.9, 2.56))  # the lidar room's tall doorway
-    assert not _plausible(Window(2000, 0, -1, (0.0, 0.0, 1.5), 0.2, 1.0))  # a slit beside a window
-    assert not _plausible(Window(2000, 0, -1, (0.0, 0.0, 1.5), 1.0, 0.2))
-    assert _plausible(Window(2000, 0, -1, (0.0, 0.0, 1.5), 1.2, 1.0))
+    wall = Wall(0, (0.0, 0.0, 0.0), (6.0, 0.0, 0.0), 6.4)  # a double-height room's wall, as in the Aria walk
+    low = Wall(1, (0.0, 0.0, 0.0), (6.0, 0.0, 0.0), 2.9)
+    behind = Wall(2, (6.0, -0.15, 0.0), (0.0, -0.15, 0.0), 2.9)  # the other face of a partition
+    # The Aria walk's floor-to-ceiling passage, fitted as a 2.2 m × 6.4 m "door": no door, and no window either.
+    assert _as_sized(Door(1000, 0, -1, (0.0, 0.0, 3.2), 2.2, 6.4), wall, None) is None
+    assert _as_sized(Door(1000, 0, -1, (0.0, 0.0, 2.9), 1.9, 5.8), wall, None) is None  # taller than a storey
+    door = Door(1000, 1, -1, (1.0, 0.0, 1.05), 0.9, 2.1)
+    assert _as_sized(door, low, None) == door
+    # Taller than a door, narrower than one, or wider: a window reaching the floor.
+    for width, height in ((0.9, 2.56), (0.5, 2.2), (2.5, 2.2)):
+        french = _as_sized(Door(1000, 1, -1, (1.0, 0.0, height / 2), width, height), low, None)
+        assert isinstance(french, Window) and (french.width, french.height, french.wall1_id) == (width, height, -1)
+    assert _as_sized(Door(1000, 1, -1, (1.0, 0.0, 1.42), 0.9, 2.84), low, None) is None  # to the ceiling: a missed strip
+    assert _as_sized(Door(1000, 1, 2, (1.0, -0.075, 1.28), 0.9, 2.56), low, behind) is None  # through a partition
+    assert _as_sized(Window(2000, 0, -1, (0.0, 0.0, 1.5), 0.2, 1.0), wall, None) is None  # a slit beside a window
+    assert _as_sized(Window(2000, 0, -1, (0.0, 0.0, 1.5), 1.0, 0.2), wall, None) is None
+    window = Window(2000, 0, -1, (0.0, 0.0, 1.5), 1.2, 1.0)
+    assert _as_sized(window, wall, None) == window
 
 
 def test_a_wall_behind_a_cabinet_is_fitted_to_its_thin_face_not_the_cabinets_spread(tmp_path, monkeypatch):
