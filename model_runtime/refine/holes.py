@@ -25,7 +25,7 @@ import numpy as np
 from .. import geometry
 from ..language import Wall
 from .grid import PointGrid
-from .openings import FACE_BAND
+from .openings import FACE_BAND, REVEAL_DEPTH, REVEAL_EDGE
 
 DOOR_MIN_TOP = 1.8  # m above the floor: a door's hole reaches at least this high
 DOOR_WIDTH = (0.6, 2.0)  # m
@@ -35,8 +35,6 @@ WINDOW_MIN_HEIGHT = 0.35  # m
 FRAMED = 0.4  # share of the ring of cells around a window's hole that must have points
 SHADOW = 0.5  # a hole whose cells are this often covered by points in front of the wall is hidden, not open
 FRONT = (0.05, 1.2)  # m in front of the face (into the room) that can hide it
-REVEAL_DEPTH = (0.03, 0.35)  # m behind the face: where an opening's reveal (its faces through the wall) lies
-REVEAL_EDGE = 0.06  # m: a reveal's points lie this close to the hole's edges
 REVEAL_MIN = 8  # points
 REVEAL_BIN = 0.05  # m: resolution along the wall of the points behind its face
 OPEN_SHARE = 0.3  # a window's face holds at most this share of the density beside it

@@ -15,13 +15,19 @@ from dataclasses import dataclass, replace
 import numpy as np
 
 from ..language import Door, Opening, Wall
-from .fitting import empty_run
+from .fitting import empty_run, histogram_peaks
 from .grid import PointGrid
 
 FACE_BAND = 0.03  # m: points this close to a wall's face belong to it
 SEARCH = 0.8  # m: how far beyond the predicted edges the search for the real ones reaches
 MIN_BIN, MAX_BIN = 0.01, 0.15  # m: histogram bins, chosen from the wall's point density
 POINTS_PER_BIN = 4.0  # the density a bin should see on a wall without a hole
+REVEAL_DEPTH = (0.03, 0.35)  # m behind the face: where an opening's reveal (its faces through the wall) lies
+REVEAL_EDGE = 0.06  # m: a reveal's points lie this close to the hole's edges
+REVEAL_LEVEL_POINTS = 6  # points on a sill's or a head's surface, at least
+REVEAL_LEVEL_BAND = 0.03  # m: and this close to its height
+REVEAL_LEVEL_BIN = 0.05  # m: across the window, in bins of this
+REVEAL_LEVEL_SPREAD = 0.3  # share of the window's width they cover
 
 
 @dataclass
@@ -109,6 +115,16 @@ def fit_opening(grid: PointGrid, opening: Opening, wall: Wall, behind: Wall | No
         found += 1
     if is_door:
         bottom = base
+    else:  # a window's sill and head, where its reveal shows them, are surer than the face's edges
+        surfaces = _reveal_levels(s, d, z, left, right)
+        for k, edge in enumerate((bottom, top)):
+            near = [level for level in surfaces if abs(level - edge) < SEARCH]
+            if near:
+                level = min(near, key=lambda level: abs(level - edge))
+                bottom, top = (level, top) if k == 0 else (bottom, level)
+                found += 0 if ends else 1
+    if bottom >= top:  # a reveal read wrongly: the window stays as the face showed it
+        bottom, top = centre_z - height / 2, centre_z + height / 2
 
     on_faces = np.logical_or.reduce(faces)
     emptiness = _emptiness(s[on_faces], z[on_faces], left, right, bottom, top, bin_s)
@@ -118,6 +134,26 @@ def fit_opening(grid: PointGrid, opening: Opening, wall: Wall, behind: Wall | No
     refined = replace(opening, position=(float(xy[0]), float(xy[1]), float((bottom + top) / 2)),
                       width=float(right - left), height=float(top - bottom))
     return OpeningFit(refined, found, emptiness)
+
+
+def _reveal_levels(s: np.ndarray, d: np.ndarray, z: np.ndarray, left: float, right: float) -> list[float]:
+    """Heights of the horizontal surfaces in a window's reveal (its sill and head, through
+    the wall behind the face): where the face below a sill is sparse or hidden, its empty
+    run goes on down past the sill, but the sill's own surface is there. A surface is a
+    peak of the heights of the points behind the face, across the window's middle, that
+    spreads over a good share of its width."""
+    margin = min(REVEAL_EDGE, (right - left) / 4)  # off the jambs
+    inside = (d < -REVEAL_DEPTH[0]) & (d > -REVEAL_DEPTH[1]) & (s > left + margin) & (s < right - margin)
+    zs, ss = z[inside], s[inside]
+    if len(zs) < REVEAL_LEVEL_POINTS:
+        return []
+    levels = []
+    for peak, _ in histogram_peaks(zs, float(zs.min()) - 0.05, float(zs.max()) + 0.05, 0.01, REVEAL_LEVEL_POINTS / 9):
+        on = np.abs(zs - peak) < REVEAL_LEVEL_BAND
+        bins = np.unique(((ss[on] - left) / REVEAL_LEVEL_BIN).astype(np.int64))
+        if np.count_nonzero(on) >= REVEAL_LEVEL_POINTS and len(bins) * REVEAL_LEVEL_BIN >= REVEAL_LEVEL_SPREAD * (right - left):
+            levels.append(float(np.median(zs[on])))
+    return levels
 
 
 def _emptiness(s: np.ndarray, z: np.ndarray, left: float, right: float, bottom: float, top: float, cell: float) -> float:

@@ -99,6 +99,30 @@ def test_an_opening_placed_half_a_metre_off_along_its_wall_moves_onto_its_hole()
     assert refined.doors[0].position[0] == pytest.approx(1.6, abs=0.05)  # a window's hole is no door's
 
 
+def test_a_windows_sill_is_read_from_its_reveal_where_the_wall_below_it_was_barely_scanned():
+    # A 1.2 × 1.0 m window (s 1.4…2.6, z 0.9…1.9) in a 20 cm deep wall; for half a metre
+    # below its sill the face was not scanned, so the face's empty run goes on down past
+    # the sill, but the sill's surface through the wall shows where it is.
+    from model_runtime.refine.grid import PointGrid
+    from model_runtime.refine.holes import face_density
+    from model_runtime.refine.openings import fit_opening
+    rng = np.random.default_rng(6)
+    xyz, walls = _box_room(rng, door=(1.4, 2.6, 0.9, 1.9))
+    below = (xyz[:, 1] < 0.02) & (xyz[:, 0] > 1.3) & (xyz[:, 0] < 2.7) & (xyz[:, 2] > 0.4) & (xyz[:, 2] < 0.92)
+    xyz = xyz[~below]
+    depth = np.arange(0.05, 0.2, 0.03)  # its front edge unseen: the face shows no sill
+    sx, sd = (g.ravel() for g in np.meshgrid(np.arange(1.42, 2.58, 0.03), depth))
+    reveal = np.r_[np.c_[sx, -sd, np.full(len(sx), 0.9)], np.c_[sx, -sd, np.full(len(sx), 1.9)]]
+    xyz = np.r_[xyz, reveal + rng.normal(0, 0.003, reveal.shape)]
+    grid = PointGrid(xyz)
+    predicted = Window(2000, 0, -1, (2.0, 0.0, 1.3), 1.1, 1.1)
+    fit = fit_opening(grid, predicted, walls[0], None, face_density(grid, walls[0]))
+    window = fit.opening
+    assert window.position[2] - window.height / 2 == pytest.approx(0.9, abs=0.02)  # the sill
+    assert window.position[2] + window.height / 2 == pytest.approx(1.9, abs=0.02)
+    assert window.width == pytest.approx(1.2, abs=0.03) and fit.edges_found >= 3
+
+
 def test_refinement_brings_perturbed_ground_truth_close_on_a_synthetic_scene():
     synth = generate_scene(1_500_200)
     rng = np.random.default_rng(2)
