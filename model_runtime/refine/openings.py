@@ -3,7 +3,8 @@
 Around the predicted opening, the wall's points are projected onto the wall (position
 along it, height). Across the middle of the opening's height the empty stretch around
 its centre gives the left and right edges; across the middle of its width, the bottom
-and top. A door's bottom is the floor. An interior door stays centred between its two
+and top; where the reveal behind the face shows the hole's jambs, sill or head, those
+stand. A door's bottom is the floor. An interior door stays centred between its two
 walls. An opening whose hole is not found (or is far from the prediction) keeps the
 model's values.
 """
@@ -24,10 +25,11 @@ MIN_BIN, MAX_BIN = 0.01, 0.15  # m: histogram bins, chosen from the wall's point
 POINTS_PER_BIN = 4.0  # the density a bin should see on a wall without a hole
 REVEAL_DEPTH = (0.03, 0.35)  # m behind the face: where an opening's reveal (its faces through the wall) lies
 REVEAL_EDGE = 0.06  # m: a reveal's points lie this close to the hole's edges
-REVEAL_LEVEL_POINTS = 6  # points on a sill's or a head's surface, at least
-REVEAL_LEVEL_BAND = 0.03  # m: and this close to its height
-REVEAL_LEVEL_BIN = 0.05  # m: across the window, in bins of this
-REVEAL_LEVEL_SPREAD = 0.3  # share of the window's width they cover
+REVEAL_SURFACE_POINTS = 6  # points on a sill, head or jamb, at least
+REVEAL_SURFACE_BAND = 0.03  # m: and this close to its place
+REVEAL_SURFACE_BIN = 0.05  # m: across the hole, in bins of this
+REVEAL_SURFACE_SPREAD = 0.3  # share of the hole's width (for a jamb, of its middle half's height) they cover
+REVEAL_SIDE_REACH = 0.15  # m: how far from the face's edge a jamb may be
 
 
 @dataclass
@@ -62,7 +64,9 @@ def fit_opening(grid: PointGrid, opening: Opening, wall: Wall, behind: Wall | No
     The edges are read on each face of the wall on its own, from the points within
     FACE_BAND of it: a glazing frame set into the reveal, or an open door leaf, stands
     inside the hole but off the faces. Where both faces of a door show the hole, the
-    wider reading is the hole (what stands in a hole only ever narrows it)."""
+    wider reading is the hole (what stands in a hole only ever narrows it). Then the
+    reveal (the hole's own surfaces through the wall) has the last word where it shows
+    them: each edge moves onto the jamb, sill or head nearest it."""
     a, u, n = wall_axes(wall)
     centre = np.array(opening.position[:2], float)
     reach = opening.width / 2 + SEARCH
@@ -71,6 +75,11 @@ def fit_opening(grid: PointGrid, opening: Opening, wall: Wall, behind: Wall | No
     s, d, z = rel @ u, rel @ n, xyz[:, 2]
     far = float((np.array(behind.a[:2]) - a) @ n) if behind is not None else 0.0  # the second face, either side
     faces = [np.abs(d) < FACE_BAND] + ([np.abs(d - far) < FACE_BAND] if behind is not None else [])
+    if behind is not None:  # the reveal: inside the wall, between its faces, or behind the one face
+        depth = d * np.sign(far)
+        reveal = (depth > REVEAL_DEPTH[0]) & (depth < abs(far) - REVEAL_DEPTH[0])
+    else:
+        reveal = (d < -REVEAL_DEPTH[0]) & (d > -REVEAL_DEPTH[1])
 
     centre_s = float((centre - a) @ u)
     centre_z, width, height = float(opening.position[2]), opening.width, opening.height
@@ -93,6 +102,13 @@ def fit_opening(grid: PointGrid, opening: Opening, wall: Wall, behind: Wall | No
         found += 2
     else:
         left, right = centre_s - width / 2, centre_s + width / 2
+    # The jambs, where the reveal shows them, are surer than the face's edges: a glazing or
+    # door frame set into the reveal, or an open leaf hinged at a jamb, stands inside the
+    # hole close to a face, and narrows its empty run there.
+    middle = reveal & (z > centre_z - height / 4) & (z < centre_z + height / 4)
+    jambs = _surfaces(s[middle], z[middle], centre_z - height / 4, centre_z + height / 4)
+    left, right, moved = _nearest(jambs, left, right, REVEAL_SIDE_REACH)
+    found += 0 if sides else moved
 
     # Bottom and top: per face, the median over three columns across the middle of the width.
     bin_z = float(np.clip(POINTS_PER_BIN / max(density * (right - left) / 4, 1e-6), MIN_BIN, MAX_BIN))
@@ -116,15 +132,10 @@ def fit_opening(grid: PointGrid, opening: Opening, wall: Wall, behind: Wall | No
     if is_door:
         bottom = base
     else:  # a window's sill and head, where its reveal shows them, are surer than the face's edges
-        surfaces = _reveal_levels(s, d, z, left, right)
-        for k, edge in enumerate((bottom, top)):
-            near = [level for level in surfaces if abs(level - edge) < SEARCH]
-            if near:
-                level = min(near, key=lambda level: abs(level - edge))
-                bottom, top = (level, top) if k == 0 else (bottom, level)
-                found += 0 if ends else 1
-    if bottom >= top:  # a reveal read wrongly: the window stays as the face showed it
-        bottom, top = centre_z - height / 2, centre_z + height / 2
+        margin = min(REVEAL_EDGE, (right - left) / 4)  # off the jambs
+        across = reveal & (s > left + margin) & (s < right - margin)
+        bottom, top, moved = _nearest(_surfaces(z[across], s[across], left, right), bottom, top, SEARCH)
+        found += 0 if ends else moved
 
     on_faces = np.logical_or.reduce(faces)
     emptiness = _emptiness(s[on_faces], z[on_faces], left, right, bottom, top, bin_s)
@@ -136,24 +147,36 @@ def fit_opening(grid: PointGrid, opening: Opening, wall: Wall, behind: Wall | No
     return OpeningFit(refined, found, emptiness)
 
 
-def _reveal_levels(s: np.ndarray, d: np.ndarray, z: np.ndarray, left: float, right: float) -> list[float]:
-    """Heights of the horizontal surfaces in a window's reveal (its sill and head, through
-    the wall behind the face): where the face below a sill is sparse or hidden, its empty
-    run goes on down past the sill, but the sill's own surface is there. A surface is a
-    peak of the heights of the points behind the face, across the window's middle, that
-    spreads over a good share of its width."""
-    margin = min(REVEAL_EDGE, (right - left) / 4)  # off the jambs
-    inside = (d < -REVEAL_DEPTH[0]) & (d > -REVEAL_DEPTH[1]) & (s > left + margin) & (s < right - margin)
-    zs, ss = z[inside], s[inside]
-    if len(zs) < REVEAL_LEVEL_POINTS:
+def _surfaces(values: np.ndarray, across: np.ndarray, lo: float, hi: float) -> list[float]:
+    """Where the reveal's points stand on a surface through the wall: a sill or a head
+    (values: heights, across: along the wall) or a jamb (values: along the wall, across:
+    heights). A surface is a peak of `values` whose points spread over a good share of
+    [lo, hi] `across` it; its place, their median. (Asking them to reach into the wall
+    too, which a frame set into the reveal does not, loses the sparse scans' sills.)"""
+    if len(values) < REVEAL_SURFACE_POINTS or hi <= lo:
         return []
-    levels = []
-    for peak, _ in histogram_peaks(zs, float(zs.min()) - 0.05, float(zs.max()) + 0.05, 0.01, REVEAL_LEVEL_POINTS / 9):
-        on = np.abs(zs - peak) < REVEAL_LEVEL_BAND
-        bins = np.unique(((ss[on] - left) / REVEAL_LEVEL_BIN).astype(np.int64))
-        if np.count_nonzero(on) >= REVEAL_LEVEL_POINTS and len(bins) * REVEAL_LEVEL_BIN >= REVEAL_LEVEL_SPREAD * (right - left):
-            levels.append(float(np.median(zs[on])))
-    return levels
+    surfaces = []
+    for peak, _ in histogram_peaks(values, float(values.min()) - 0.05, float(values.max()) + 0.05, 0.01,
+                                   REVEAL_SURFACE_POINTS / 9):
+        on = np.abs(values - peak) < REVEAL_SURFACE_BAND
+        bins = np.unique(((across[on] - lo) / REVEAL_SURFACE_BIN).astype(np.int64))
+        if np.count_nonzero(on) >= REVEAL_SURFACE_POINTS and len(bins) * REVEAL_SURFACE_BIN >= REVEAL_SURFACE_SPREAD * (hi - lo):
+            surfaces.append(float(np.median(values[on])))
+    return surfaces
+
+
+def _nearest(surfaces: list[float], low: float, high: float, reach: float) -> tuple[float, float, int]:
+    """The hole's two edges (low, high) moved each onto the surface nearest it within
+    `reach`, and how many moved. A move that would close the hole is not made."""
+    edges, moved = [low, high], 0
+    for k in (0, 1):
+        near = [x for x in surfaces if abs(x - edges[k]) < reach]
+        if near:
+            edges[k] = min(near, key=lambda x: abs(x - edges[k]))
+            moved += 1
+    if edges[1] - edges[0] < 0.5 * (high - low):
+        return low, high, 0
+    return edges[0], edges[1], moved
 
 
 def _emptiness(s: np.ndarray, z: np.ndarray, left: float, right: float, bottom: float, top: float, cell: float) -> float:

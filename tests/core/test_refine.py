@@ -123,6 +123,29 @@ def test_a_windows_sill_is_read_from_its_reveal_where_the_wall_below_it_was_bare
     assert window.width == pytest.approx(1.2, abs=0.03) and fit.edges_found >= 3
 
 
+def test_a_doors_jambs_are_read_from_its_reveal_where_an_open_leaf_narrows_its_hole():
+    # A 0.9 m door (s 1.5…2.4) through a 20 cm deep wall, its leaf open 15° into the room
+    # from the hinge at s = 2.4: near the face the leaf's points fill the doorway's last
+    # 10 cm, but the jambs through the wall stand where the hole ends.
+    from model_runtime.refine.grid import PointGrid
+    from model_runtime.refine.holes import face_density
+    from model_runtime.refine.openings import fit_opening
+    rng = np.random.default_rng(7)
+    xyz, walls = _box_room(rng, door=(1.5, 2.4, -1.0, 2.1))
+    dz, dd = (g.ravel() for g in np.meshgrid(np.arange(0.0, 2.1, 0.03), np.arange(0.04, 0.2, 0.03)))
+    jambs = np.r_[np.c_[np.full(len(dz), 1.5), -dd, dz], np.c_[np.full(len(dz), 2.4), -dd, dz]]
+    t, lz = (g.ravel() for g in np.meshgrid(np.arange(0.0, 0.88, 0.02), np.arange(0.0, 2.09, 0.02)))
+    angle = math.radians(15)
+    leaf = np.c_[2.4 - t * math.cos(angle), t * math.sin(angle), lz]
+    xyz = np.r_[xyz, jambs, leaf] + rng.normal(0, 0.003, (len(xyz) + len(jambs) + len(leaf), 3))
+    grid = PointGrid(xyz)
+    predicted = Door(1000, 0, -1, (1.95, 0.0, 1.0), 0.8, 2.0)
+    fit = fit_opening(grid, predicted, walls[0], None, face_density(grid, walls[0]))
+    door = fit.opening
+    assert door.width == pytest.approx(0.9, abs=0.02) and door.position[0] == pytest.approx(1.95, abs=0.01)
+    assert door.height == pytest.approx(2.1, abs=0.03) and fit.edges_found >= 3
+
+
 def test_refinement_brings_perturbed_ground_truth_close_on_a_synthetic_scene():
     synth = generate_scene(1_500_200)
     rng = np.random.default_rng(2)
