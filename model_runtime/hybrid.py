@@ -27,7 +27,7 @@ from .language import Door, Scene
 from .refine import confidence
 
 DOUBT = 0.25
-MARGIN = 0.10
+MARGIN = 0.20
 SAME_SURFACE = 0.1  # m: walls this close along one line stand on one surface
 
 

@@ -32,6 +32,8 @@ DOOR_WIDTH = (0.6, 2.0)  # m
 DOOR_TALLEST = 2.3  # m: a hole from the floor that is taller is a French window (doors are of a standard height)
 WINDOW_WIDTH = (0.35, 3.0)  # m
 WINDOW_MIN_HEIGHT = 0.35  # m
+NARROW_SLACK = 2.0  # cells: a run of empty columns falls short of its hole by up to a cell each side (edge cells hold the frame)
+SLACK_MIN_POINTS = 1.0  # expected points per cell, at least, for the slack: sparser, a cell is empty by chance
 FRAMED = 0.4  # share of the ring of cells around a window's hole that must have points
 SHADOW = 0.5  # a hole whose cells are this often covered by points in front of the wall is hidden, not open
 FRONT = (0.05, 1.2)  # m in front of the face (into the room) that can hide it
@@ -118,9 +120,10 @@ def image_holes(grid: PointGrid, wall: Wall) -> list[tuple[str, Box]]:
         span = _longest_gap(occupied[k], hidden[k])
         if span and (span[1] - span[0]) * cell >= WINDOW_MIN_HEIGHT and span[0] * cell >= 0.2:
             window_cols[k], spans[k] = True, span
+    slack = NARROW_SLACK * cell if density * cell ** 2 >= SLACK_MIN_POINTS else 0.0
     for k0, k1 in _runs(window_cols):
         width = (k1 - k0) * cell
-        if not WINDOW_WIDTH[0] <= width <= WINDOW_WIDTH[1]:
+        if not WINDOW_WIDTH[0] <= width + slack and width <= WINDOW_WIDTH[1]:
             continue
         z0 = float(np.median([spans[k][0] for k in range(k0, k1)])) * cell
         z1 = float(np.median([spans[k][1] for k in range(k0, k1)])) * cell

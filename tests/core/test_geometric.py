@@ -314,6 +314,20 @@ def test_a_window_above_a_cabinet_is_found_to_its_full_width():
     assert s0 == pytest.approx(1.0, abs=0.1) and s1 == pytest.approx(2.6, abs=0.1)
 
 
+def test_a_narrow_window_on_a_coarse_image_is_found():
+    from model_runtime.refine.grid import PointGrid
+    from model_runtime.refine.holes import image_holes
+    rng = np.random.default_rng(11)
+    # A 0.4 m wide window (s 2.0…2.4, z 1.0…2.2) on a face seen at 6 cm spacing: the image's
+    # cells are 12 cm, and the edge cells hold the frame's points, so only two or three
+    # columns are empty — narrower than a window may be, though the hole is not.
+    face = _face(rng, (0, 0), (4, 0), 0.0, 2.6, holes=[(2.0, 2.4, 1.0, 2.2)], step=0.06)
+    xyz = np.r_[face, _window_reveal(rng, 2.0, 2.4, 1.0, 2.2, step=0.06)]
+    wall = Wall(0, (0.0, 0.0, 0.0), (4.0, 0.0, 0.0), 2.6)
+    windows = [box for kind, box in image_holes(PointGrid(xyz), wall) if kind == "window"]
+    assert len(windows) == 1 and windows[0][0] == pytest.approx(2.0, abs=0.13) and windows[0][1] == pytest.approx(2.4, abs=0.13)
+
+
 def test_a_hole_in_one_face_of_a_partition_whose_other_face_is_closed_is_no_opening():
     from model_runtime.geometric.openings import find_openings
     rng = np.random.default_rng(9)
