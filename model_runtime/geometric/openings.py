@@ -58,10 +58,12 @@ def find_openings(scene: Scene, xyz: np.ndarray) -> Scene:
         fit = fit_opening(grid, attached, wall, behind, face_density(grid, wall))
         found = _as_sized(fit.opening, wall, behind)
         if fit.edges_found >= 3 and found is not None:
-            openings.append(with_confidence(found, 0.25 * fit.edges_found * fit.emptiness))
+            rank = 0 if isinstance(found, Window) and fit.sill_seen else (1 if isinstance(found, Door) else 2)
+            openings.append((rank, with_confidence(found, 0.25 * fit.edges_found * fit.emptiness)))
     kept: list = []
-    # Of two that overlap, a door (a hole from the floor is the surer sign), else the surer fit.
-    for o in sorted(openings, key=lambda o: (isinstance(o, Window), -float(o.extra.get("confidence", 0)))):
+    # Of two that overlap, a window whose sill the reveal shows (no door has one), then a
+    # door (a hole from the floor is the surer sign than a window's), else the surer fit.
+    for _, o in sorted(openings, key=lambda ro: (ro[0], -float(ro[1].extra.get("confidence", 0)))):
         if _twin(o, kept, walls) is None and not geometry.check_openings(
                 Scene(walls=list(scene.walls), doors=[k for k in kept + [o] if isinstance(k, Door)],
                       windows=[k for k in kept + [o] if isinstance(k, Window)])):

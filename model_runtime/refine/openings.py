@@ -29,6 +29,7 @@ REVEAL_SURFACE_POINTS = 6  # points on a sill, head or jamb, at least
 REVEAL_SURFACE_BAND = 0.03  # m: and this close to its place
 REVEAL_SURFACE_BIN = 0.05  # m: across the hole, in bins of this
 REVEAL_SURFACE_SPREAD = 0.3  # share of the hole's width (for a jamb, of its middle half's height) they cover
+SILL_ABOVE_FLOOR = 0.15  # m: a reveal's surface this far above the floor at a hole's bottom is a sill
 REVEAL_SIDE_REACH = 0.15  # m: how far from the face's edge a jamb may be
 
 
@@ -37,6 +38,7 @@ class OpeningFit:
     opening: Opening
     edges_found: int  # of 4 (a door's bottom counts as found: it is the floor)
     emptiness: float  # share of the fitted rectangle with no points in it
+    sill_seen: bool = False  # a window whose sill's surface the reveal shows: no door has one
 
 
 def _run(values: np.ndarray, centre: float, width: float, bin_size: float) -> tuple[float, float] | None:
@@ -86,6 +88,7 @@ def fit_opening(grid: PointGrid, opening: Opening, wall: Wall, behind: Wall | No
     base = min(wall.a[2], wall.b[2])
     is_door = isinstance(opening, Door)
     found = 0
+    sill_seen = False
 
     # Left and right: per face, the median over three rows across the middle of the height.
     bin_s = float(np.clip(POINTS_PER_BIN / max(density * height / 4, 1e-6), MIN_BIN, MAX_BIN))
@@ -108,7 +111,7 @@ def fit_opening(grid: PointGrid, opening: Opening, wall: Wall, behind: Wall | No
     middle = reveal & (z > centre_z - height / 4) & (z < centre_z + height / 4)
     jambs = _surfaces(s[middle], z[middle], centre_z - height / 4, centre_z + height / 4)
     left, right, moved = _nearest(jambs, left, right, REVEAL_SIDE_REACH)
-    found += 0 if sides else moved
+    found += 0 if sides else sum(moved)
 
     # Bottom and top: per face, the median over three columns across the middle of the width.
     bin_z = float(np.clip(POINTS_PER_BIN / max(density * (right - left) / 4, 1e-6), MIN_BIN, MAX_BIN))
@@ -135,7 +138,8 @@ def fit_opening(grid: PointGrid, opening: Opening, wall: Wall, behind: Wall | No
         margin = min(REVEAL_EDGE, (right - left) / 4)  # off the jambs
         across = reveal & (s > left + margin) & (s < right - margin)
         bottom, top, moved = _nearest(_surfaces(z[across], s[across], left, right), bottom, top, SEARCH)
-        found += 0 if ends else moved
+        found += 0 if ends else sum(moved)
+        sill_seen = moved[0] and bottom > base + SILL_ABOVE_FLOOR
 
     on_faces = np.logical_or.reduce(faces)
     emptiness = _emptiness(s[on_faces], z[on_faces], left, right, bottom, top, bin_s)
@@ -144,7 +148,7 @@ def fit_opening(grid: PointGrid, opening: Opening, wall: Wall, behind: Wall | No
     xy = a + mid * u + across * n
     refined = replace(opening, position=(float(xy[0]), float(xy[1]), float((bottom + top) / 2)),
                       width=float(right - left), height=float(top - bottom))
-    return OpeningFit(refined, found, emptiness)
+    return OpeningFit(refined, found, emptiness, sill_seen)
 
 
 def _surfaces(values: np.ndarray, across: np.ndarray, lo: float, hi: float) -> list[float]:
@@ -165,18 +169,18 @@ def _surfaces(values: np.ndarray, across: np.ndarray, lo: float, hi: float) -> l
     return surfaces
 
 
-def _nearest(surfaces: list[float], low: float, high: float, reach: float) -> tuple[float, float, int]:
+def _nearest(surfaces: list[float], low: float, high: float, reach: float) -> tuple[float, float, tuple[bool, bool]]:
     """The hole's two edges (low, high) moved each onto the surface nearest it within
-    `reach`, and how many moved. A move that would close the hole is not made."""
-    edges, moved = [low, high], 0
+    `reach`, and which moved. A move that would close the hole is not made."""
+    edges, moved = [low, high], [False, False]
     for k in (0, 1):
         near = [x for x in surfaces if abs(x - edges[k]) < reach]
         if near:
             edges[k] = min(near, key=lambda x: abs(x - edges[k]))
-            moved += 1
+            moved[k] = True
     if edges[1] - edges[0] < 0.5 * (high - low):
-        return low, high, 0
-    return edges[0], edges[1], moved
+        return low, high, (False, False)
+    return edges[0], edges[1], (moved[0], moved[1])
 
 
 def _emptiness(s: np.ndarray, z: np.ndarray, left: float, right: float, bottom: float, top: float, cell: float) -> float:

@@ -121,6 +121,7 @@ def test_a_windows_sill_is_read_from_its_reveal_where_the_wall_below_it_was_bare
     assert window.position[2] - window.height / 2 == pytest.approx(0.9, abs=0.02)  # the sill
     assert window.position[2] + window.height / 2 == pytest.approx(1.9, abs=0.02)
     assert window.width == pytest.approx(1.2, abs=0.03) and fit.edges_found >= 3
+    assert fit.sill_seen  # which no door has: of a door's and a window's overlapping holes, this window stands
 
 
 def test_a_doors_jambs_are_read_from_its_reveal_where_an_open_leaf_narrows_its_hole():
@@ -143,7 +144,7 @@ def test_a_doors_jambs_are_read_from_its_reveal_where_an_open_leaf_narrows_its_h
     fit = fit_opening(grid, predicted, walls[0], None, face_density(grid, walls[0]))
     door = fit.opening
     assert door.width == pytest.approx(0.9, abs=0.02) and door.position[0] == pytest.approx(1.95, abs=0.01)
-    assert door.height == pytest.approx(2.1, abs=0.03) and fit.edges_found >= 3
+    assert door.height == pytest.approx(2.1, abs=0.03) and fit.edges_found >= 3 and not fit.sill_seen
 
 
 def test_refinement_brings_perturbed_ground_truth_close_on_a_synthetic_scene():
