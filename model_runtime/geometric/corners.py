@@ -107,15 +107,17 @@ def _strongest_diagonal(pts: np.ndarray) -> np.ndarray:
     vote over the diagonal directions, within BAND of each line). The corner's box holds
     more than the diagonal (heavy-tailed noise off both walls, a shelf's top), and a fit
     to all of them leans toward the rest."""
+    angles = np.radians(np.arange(DIAGONAL_ANGLES[0], DIAGONAL_ANGLES[1] + 1e-9, DIAGONAL_STEP))
+    offset = pts @ np.c_[np.cos(angles), np.sin(angles)].T  # (points, directions)
     best, most = np.zeros(len(pts), bool), 0
-    for angle in np.radians(np.arange(DIAGONAL_ANGLES[0], DIAGONAL_ANGLES[1] + 1e-9, DIAGONAL_STEP)):
-        offset = pts @ np.array([np.cos(angle), np.sin(angle)])
-        for shift in (0.0, BAND):  # bins of both phases, so a line on a bin's edge is not split
-            bins = np.floor((offset + shift) / (2 * BAND)).astype(np.int64)
-            bins -= bins.min()
-            counts = np.bincount(bins)
-            if counts.max() > most:
-                best, most = bins == int(np.argmax(counts)), int(counts.max())
+    for shift in (0.0, BAND):  # bins of both phases, so a line on a bin's edge is not split
+        bins = np.floor((offset + shift) / (2 * BAND)).astype(np.int64)
+        bins -= bins.min(0)
+        n = int(bins.max()) + 1
+        counts = np.bincount((bins + np.arange(len(angles)) * n).ravel(), minlength=len(angles) * n)
+        k = int(np.argmax(counts))
+        if counts[k] > most:
+            best, most = bins[:, k // n] == k % n, int(counts[k])
     return best
 
 
