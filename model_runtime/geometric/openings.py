@@ -24,7 +24,7 @@ from ..refine import with_confidence
 from ..refine.grid import PointGrid
 from ..refine.holes import (OPEN_SHARE, REVEAL_DEPTH, WINDOW_MIN_HEIGHT, WINDOW_WIDTH, box_shape,
                             densities, face_density, face_points, floor_hole_kind, wall_holes)
-from ..refine.openings import FACE_BAND, fit_opening
+from ..refine.openings import FACE_BAND, SEARCH, fit_opening
 
 PARTITION_DEPTH = 0.4  # m: a parallel wall this close behind a face is the partition's other face
 BELOW_CEILING = 0.1  # m: a window reaching the floor stops at least this far below the ceiling
@@ -55,7 +55,7 @@ def find_openings(scene: Scene, xyz: np.ndarray) -> Scene:
             continue
         behind = walls.get(attached.wall1_id) if isinstance(attached, Door) else None
         wall = walls[attached.wall0_id]
-        fit = fit_opening(grid, attached, wall, behind, face_density(grid, wall))
+        fit = fit_opening(grid, attached, wall, behind, face_density(grid, wall), level_reach=SEARCH)
         found = _as_sized(fit.opening, wall, behind)
         if fit.edges_found >= 3 and found is not None:
             rank = 0 if isinstance(found, Window) and fit.sill_seen else (1 if isinstance(found, Door) else 2)

@@ -30,6 +30,7 @@ REVEAL_SURFACE_BAND = 0.03  # m: and this close to its place
 REVEAL_SURFACE_BIN = 0.05  # m: across the hole, in bins of this
 REVEAL_SURFACE_SPREAD = 0.3  # share of the hole's width (for a jamb, of its middle half's height) they cover
 SILL_ABOVE_FLOOR = 0.15  # m: a reveal's surface this far above the floor at a hole's bottom is a sill
+LEVEL_REACH = 0.3  # m: how far from a guessed opening's bottom and top its sill and head may be read
 REVEAL_SIDE_REACH = 0.15  # m: how far from the face's edge a jamb may be
 
 
@@ -59,9 +60,14 @@ def wall_axes(wall: Wall):
     return a, u, np.array([-u[1], u[0]])
 
 
-def fit_opening(grid: PointGrid, opening: Opening, wall: Wall, behind: Wall | None, density: float) -> OpeningFit:
+def fit_opening(grid: PointGrid, opening: Opening, wall: Wall, behind: Wall | None, density: float,
+                level_reach: float = LEVEL_REACH) -> OpeningFit:
     """`wall` and `behind` (a door's second wall, or None) are the refined walls; `density`
-    the wall's points per square metre.
+    the wall's points per square metre. `level_reach`: how far from the opening's bottom
+    and top its reveal's sill and head are looked for — as far as the edges themselves
+    (SEARCH) for the geometric method's holes, each outlined by its own reveal; less for
+    the refinement of a layout, whose openings a reveal nearby misleads (measured: the
+    network's windows lose a quarter of their F1 with the longer reach).
 
     The edges are read on each face of the wall on its own, from the points within
     FACE_BAND of it: a glazing frame set into the reveal, or an open door leaf, stands
@@ -137,7 +143,7 @@ def fit_opening(grid: PointGrid, opening: Opening, wall: Wall, behind: Wall | No
     else:  # a window's sill and head, where its reveal shows them, are surer than the face's edges
         margin = min(REVEAL_EDGE, (right - left) / 4)  # off the jambs
         across = reveal & (s > left + margin) & (s < right - margin)
-        bottom, top, moved = _nearest(_surfaces(z[across], s[across], left, right), bottom, top, SEARCH)
+        bottom, top, moved = _nearest(_surfaces(z[across], s[across], left, right), bottom, top, level_reach)
         found += 0 if ends else sum(moved)
         sill_seen = moved[0] and bottom > base + SILL_ABOVE_FLOOR
 

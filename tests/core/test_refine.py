@@ -105,7 +105,7 @@ def test_a_windows_sill_is_read_from_its_reveal_where_the_wall_below_it_was_bare
     # the sill, but the sill's surface through the wall shows where it is.
     from model_runtime.refine.grid import PointGrid
     from model_runtime.refine.holes import face_density
-    from model_runtime.refine.openings import fit_opening
+    from model_runtime.refine.openings import SEARCH, fit_opening
     rng = np.random.default_rng(6)
     xyz, walls = _box_room(rng, door=(1.4, 2.6, 0.9, 1.9))
     below = (xyz[:, 1] < 0.02) & (xyz[:, 0] > 1.3) & (xyz[:, 0] < 2.7) & (xyz[:, 2] > 0.4) & (xyz[:, 2] < 0.92)
@@ -116,7 +116,8 @@ def test_a_windows_sill_is_read_from_its_reveal_where_the_wall_below_it_was_bare
     xyz = np.r_[xyz, reveal + rng.normal(0, 0.003, reveal.shape)]
     grid = PointGrid(xyz)
     predicted = Window(2000, 0, -1, (2.0, 0.0, 1.3), 1.1, 1.1)
-    fit = fit_opening(grid, predicted, walls[0], None, face_density(grid, walls[0]))
+    # Half a metre from where the face's run ends: as far as the geometric method reads a hole's reveal.
+    fit = fit_opening(grid, predicted, walls[0], None, face_density(grid, walls[0]), level_reach=SEARCH)
     window = fit.opening
     assert window.position[2] - window.height / 2 == pytest.approx(0.9, abs=0.02)  # the sill
     assert window.position[2] + window.height / 2 == pytest.approx(1.9, abs=0.02)
