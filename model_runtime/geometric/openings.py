@@ -22,9 +22,9 @@ from .. import geometry
 from ..language import DOOR_ID_BASE, WINDOW_ID_BASE, Door, Scene, Wall, Window
 from ..refine import with_confidence
 from ..refine.grid import PointGrid
-from ..refine.holes import (OPEN_SHARE, REVEAL_DEPTH, WINDOW_MIN_HEIGHT, WINDOW_WIDTH, box_shape,
+from ..refine.holes import (OPEN_SHARE, WINDOW_MIN_HEIGHT, WINDOW_WIDTH, box_shape,
                             densities, face_density, face_points, floor_hole_kind, wall_holes)
-from ..refine.openings import FACE_BAND, SEARCH, fit_opening
+from ..refine.openings import FACE_BAND, REVEAL_DEPTH, SEARCH, fit_opening
 
 PARTITION_DEPTH = 0.4  # m: a parallel wall this close behind a face is the partition's other face
 BELOW_CEILING = 0.1  # m: a window reaching the floor stops at least this far below the ceiling
@@ -56,10 +56,10 @@ def find_openings(scene: Scene, xyz: np.ndarray) -> Scene:
         behind = walls.get(attached.wall1_id) if isinstance(attached, Door) else None
         wall = walls[attached.wall0_id]
         fit = fit_opening(grid, attached, wall, behind, face_density(grid, wall), level_reach=SEARCH)
-        found = _as_sized(fit.opening, wall, behind)
-        if fit.edges_found >= 3 and found is not None:
-            rank = 0 if isinstance(found, Window) and fit.sill_seen else (1 if isinstance(found, Door) else 2)
-            openings.append((rank, with_confidence(found, 0.25 * fit.edges_found * fit.emptiness)))
+        sized = _as_sized(fit.opening, wall, behind)
+        if fit.edges_found >= 3 and sized is not None:
+            rank = 0 if isinstance(sized, Window) and fit.sill_seen else (1 if isinstance(sized, Door) else 2)
+            openings.append((rank, with_confidence(sized, 0.25 * fit.edges_found * fit.emptiness)))
     kept: list = []
     # Of two that overlap, a window whose sill the reveal shows (no door has one), then a
     # door (a hole from the floor is the surer sign than a window's), else the surer fit.

@@ -25,7 +25,7 @@ import numpy as np
 from .. import geometry
 from ..language import Wall
 from .grid import PointGrid
-from .openings import FACE_BAND, REVEAL_DEPTH, REVEAL_EDGE
+from .openings import FACE_BAND, REVEAL_EDGE, behind_face
 
 DOOR_MIN_TOP = 1.8  # m above the floor: a door's hole reaches at least this high
 DOOR_WIDTH = (0.6, 2.0)  # m
@@ -157,7 +157,7 @@ def reveal_windows(grid: PointGrid, wall: Wall) -> list[Box]:
     (its other face fills the space behind) shows none."""
     s, z, d, length = face_points(grid, wall)
     base = geometry.wall_base(wall)
-    behind = (d < -REVEAL_DEPTH[0]) & (d > -REVEAL_DEPTH[1]) & (z > base + 0.1) & (z < base + wall.height - 0.05)
+    behind = behind_face(d) & (z > base + 0.1) & (z < base + wall.height - 0.05)
     if np.count_nonzero(behind) < REVEAL_MIN or length < 0.5:
         return []
     n = max(1, int(length / REVEAL_BIN))
@@ -206,8 +206,7 @@ def _revealed(s, z, d, s0: float, s1: float, z0: float, z1: float) -> bool:
     frame set into it) shows behind the face along the hole's edges. A hole that is only
     a stretch the scan missed has nothing behind it, or — on a partition — the other
     face, evenly, not along the edges."""
-    behind = (d < -REVEAL_DEPTH[0]) & (d > -REVEAL_DEPTH[1])
-    inside = behind & (s > s0 - REVEAL_EDGE) & (s < s1 + REVEAL_EDGE) & (z > z0 - REVEAL_EDGE) & (z < z1 + REVEAL_EDGE)
+    inside = behind_face(d) & (s > s0 - REVEAL_EDGE) & (s < s1 + REVEAL_EDGE) & (z > z0 - REVEAL_EDGE) & (z < z1 + REVEAL_EDGE)
     centre = inside & (s > s0 + 2 * REVEAL_EDGE) & (s < s1 - 2 * REVEAL_EDGE) \
         & (z > z0 + 2 * REVEAL_EDGE) & (z < z1 - 2 * REVEAL_EDGE)
     edge = inside & ~centre

@@ -53,6 +53,12 @@ def _run(values: np.ndarray, centre: float, width: float, bin_size: float) -> tu
     return run
 
 
+def behind_face(d: np.ndarray) -> np.ndarray:
+    """Which points (d: offset from the face, towards the room positive) lie where an
+    opening's reveal would, behind the face of a wall with no face behind it."""
+    return (d < -REVEAL_DEPTH[0]) & (d > -REVEAL_DEPTH[1])
+
+
 def wall_axes(wall: Wall):
     """(first corner, unit direction a→b, unit normal to its left), in the floor plan."""
     a, b = np.array(wall.a[:2], float), np.array(wall.b[:2], float)
@@ -87,7 +93,7 @@ def fit_opening(grid: PointGrid, opening: Opening, wall: Wall, behind: Wall | No
         depth = d * np.sign(far)
         reveal = (depth > REVEAL_DEPTH[0]) & (depth < abs(far) - REVEAL_DEPTH[0])
     else:
-        reveal = (d < -REVEAL_DEPTH[0]) & (d > -REVEAL_DEPTH[1])
+        reveal = behind_face(d)
 
     centre_s = float((centre - a) @ u)
     centre_z, width, height = float(opening.position[2]), opening.width, opening.height
@@ -142,8 +148,9 @@ def fit_opening(grid: PointGrid, opening: Opening, wall: Wall, behind: Wall | No
         bottom = base
     else:  # a window's sill and head, where its reveal shows them, are surer than the face's edges
         margin = min(REVEAL_EDGE, (right - left) / 4)  # off the jambs
-        across = reveal & (s > left + margin) & (s < right - margin)
-        bottom, top, moved = _nearest(_surfaces(z[across], s[across], left, right), bottom, top, level_reach)
+        between_jambs = reveal & (s > left + margin) & (s < right - margin)
+        levels = _surfaces(z[between_jambs], s[between_jambs], left, right)
+        bottom, top, moved = _nearest(levels, bottom, top, level_reach)
         found += 0 if ends else sum(moved)
         sill_seen = moved[0] and bottom > base + SILL_ABOVE_FLOOR
 
@@ -186,7 +193,7 @@ def _nearest(surfaces: list[float], low: float, high: float, reach: float) -> tu
             moved[k] = True
     if edges[1] - edges[0] < 0.5 * (high - low):
         return low, high, (False, False)
-    return edges[0], edges[1], (moved[0], moved[1])
+    return edges[0], edges[1], tuple(moved)
 
 
 def _emptiness(s: np.ndarray, z: np.ndarray, left: float, right: float, bottom: float, top: float, cell: float) -> float:
