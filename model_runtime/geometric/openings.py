@@ -37,11 +37,13 @@ def find_openings(scene: Scene, xyz: np.ndarray) -> Scene:
     """The scene's walls with the doors and windows their faces show."""
     grid = PointGrid(xyz)
     candidates: list = []
+    density = {}  # points per m² on each wall's face
     for wall in scene.walls:
-        holes = wall_holes(grid, wall)  # where the image and a reveal find one window, the better fit stands
+        face = face_points(grid, wall)
+        density[wall.id] = face_density(face, wall)
+        holes = wall_holes(grid, wall, face)  # where the image and a reveal find one window, the better fit stands
         behind = _faces_behind(wall, scene.walls)
         if behind:
-            face = face_points(grid, wall)
             holes = [(kind, box) for kind, box in holes if not any(_closed_at(face, d, box) for d in behind)]
         for kind, box in holes:
             from_floor = box[2] <= geometry.wall_base(wall) + 1e-6  # fitted as a door is: its bottom is the floor
@@ -55,7 +57,7 @@ def find_openings(scene: Scene, xyz: np.ndarray) -> Scene:
             continue
         behind = walls.get(attached.wall1_id) if isinstance(attached, Door) else None
         wall = walls[attached.wall0_id]
-        fit = fit_opening(grid, attached, wall, behind, face_density(grid, wall), level_reach=SEARCH)
+        fit = fit_opening(grid, attached, wall, behind, density[wall.id], level_reach=SEARCH)
         sized = _as_sized(fit.opening, wall, behind)
         if fit.edges_found >= 3 and sized is not None:
             rank = 0 if isinstance(sized, Window) and fit.sill_seen else (1 if isinstance(sized, Door) else 2)

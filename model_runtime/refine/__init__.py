@@ -25,7 +25,7 @@ import numpy as np
 
 from .. import geometry
 from ..language import Door, Scene, Wall, validate
-from .grid import PointGrid, within_extent
+from .grid import PointGrid
 from .holes import box_shape, wall_holes
 from .openings import OpeningFit, fit_opening, wall_axes
 from .walls import (NO_SUPPORT, WallSupport, consistent_directions, fit_wall, main_axis, refine_walls,
@@ -63,12 +63,9 @@ def refine_scene(scene: Scene, xyz: np.ndarray, options: RefineOptions | None = 
     confidence on every entity."""
     opts = options or RefineOptions()
     report = RefineReport()
-    xyz = within_extent(xyz)  # finite points only, far outliers dropped: they would take a share of the thinned points
-    if len(xyz) > MAX_POINTS:  # the same points every run: a fixed draw
-        xyz = xyz[np.sort(np.random.default_rng(0).choice(len(xyz), MAX_POINTS, replace=False))]
     chosen = (lambda e: True) if opts.only is None else (lambda e: e.id in opts.only)  # noqa: E731
 
-    grid = PointGrid(xyz)
+    grid = PointGrid(xyz, max_points=MAX_POINTS)
     axis = main_axis(scene.walls)
     sides = geometry.interior_sides(scene.walls, geometry.find_rooms(scene.walls))
     search_axis = None if opts.measured else axis

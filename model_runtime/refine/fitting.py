@@ -94,12 +94,12 @@ def fit_line(xy: np.ndarray, point: np.ndarray, direction: np.ndarray, *, fixed_
     for _ in range(iterations):
         normal = np.array([-direction[1], direction[0]])
         r = (xy - point) @ normal
-        scale = max(1.4826 * float(np.median(np.abs(r))) if len(r) else 0.0, MIN_SCALE)
+        scale = max(1.4826 * _median(np.abs(r)) if len(r) else 0.0, MIN_SCALE)
         c = 4.685 * scale
         weights = np.where(np.abs(r) < c, (1 - (r / c) ** 2) ** 2, 0.0)
         if np.count_nonzero(weights) < 3:
             return None
-        centre = (weights[:, None] * xy).sum(0) / weights.sum()
+        centre = weights @ xy / weights.sum()
         if not fixed_direction:  # the principal axis of the weighted 2×2 covariance, in closed form
             qx, qy = xy[:, 0] - centre[0], xy[:, 1] - centre[1]
             wx, wy = weights * qx, weights * qy
@@ -110,8 +110,18 @@ def fit_line(xy: np.ndarray, point: np.ndarray, direction: np.ndarray, *, fixed_
     normal = np.array([-direction[1], direction[0]])
     r = (xy - point) @ normal
     inliers = np.flatnonzero(weights > 0)
-    rms = float(np.sqrt(np.average(r[inliers] ** 2, weights=weights[inliers])))
+    rms = math.sqrt(float(weights @ r ** 2) / float(weights.sum()))  # the outliers' weights are 0
     return LineFit(point=point, direction=direction, rms=rms, inliers=inliers)
+
+
+def _median(values: np.ndarray) -> float:
+    """np.median of a non-empty 1D array, without its generality's cost (a wall's fit takes
+    thousands of them)."""
+    n = len(values)
+    if n % 2:
+        return float(np.partition(values, n // 2)[n // 2])
+    low, high = np.partition(values, (n // 2 - 1, n // 2))[n // 2 - 1: n // 2 + 1]
+    return 0.5 * (float(low) + float(high))
 
 
 def propose_offset(xyz: np.ndarray, point: np.ndarray, normal: np.ndarray) -> float | None:

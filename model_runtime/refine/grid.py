@@ -19,21 +19,30 @@ EXTENT_MARGIN = 1.0  # m … plus this much
 def within_extent(xyz: np.ndarray) -> np.ndarray:
     """The points inside the scan's floor-plan extent (quantiles, plus a margin): a few far
     outliers — a depth that crossed zero lands kilometres away — must not size a grid
-    or a histogram."""
+    or a histogram. The points themselves (no copy) where every one is inside."""
     xyz = np.asarray(xyz, np.float64).reshape(-1, 3)
-    xyz = xyz[np.isfinite(xyz).all(1)]
+    with np.errstate(over="ignore", invalid="ignore"):  # a sum with an inf or a nan in it is not finite
+        finite = np.isfinite(xyz[:, 0] + xyz[:, 1] + xyz[:, 2])
+    if not finite.all():
+        xyz = xyz[finite]
     if len(xyz) == 0:
         return xyz
-    lo = np.quantile(xyz[:, :2], EXTENT_QUANTILE, axis=0) - EXTENT_MARGIN
-    hi = np.quantile(xyz[:, :2], 1 - EXTENT_QUANTILE, axis=0) + EXTENT_MARGIN
-    return xyz[((xyz[:, :2] >= lo) & (xyz[:, :2] <= hi)).all(1)]
+    lo, hi = np.quantile(xyz[:, :2], [EXTENT_QUANTILE, 1 - EXTENT_QUANTILE], axis=0)
+    lo, hi = lo - EXTENT_MARGIN, hi + EXTENT_MARGIN
+    x, y = xyz[:, 0], xyz[:, 1]
+    inside = (x >= lo[0]) & (x <= hi[0]) & (y >= lo[1]) & (y <= hi[1])
+    return xyz if inside.all() else xyz[inside]
 
 
 class PointGrid:
-    """The points inside the scan's extent (`within_extent`), bucketed by floor-plan cell."""
+    """The points inside the scan's extent (`within_extent`), bucketed by floor-plan cell;
+    with `max_points`, a denser scan thinned to that many first (the same points every
+    run: a fixed draw)."""
 
-    def __init__(self, xyz: np.ndarray, cell: float = CELL):
-        self.xyz = within_extent(xyz)
+    def __init__(self, xyz: np.ndarray, cell: float = CELL, max_points: int | None = None):
+        self.xyz = within_extent(xyz)  # before thinning: far outliers would take a share of the thinned points
+        if max_points is not None and len(self.xyz) > max_points:
+            self.xyz = self.xyz[np.sort(np.random.default_rng(0).choice(len(self.xyz), max_points, replace=False))]
         self.cell = cell
         if len(self.xyz) == 0:
             self.origin, self.shape = np.zeros(2), (1, 1)

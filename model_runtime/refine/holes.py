@@ -45,12 +45,15 @@ STRAIGHT_BAND = 0.04  # m: the points this close to each reading's line take par
 STRAIGHT_TOLERANCE = (0.05, 0.03)  # m, and share of the hole's size: how far the readings of one edge may differ
 
 Box = tuple[float, float, float, float]
+Face = tuple[np.ndarray, np.ndarray, np.ndarray, float]  # face_points: s, z, d of the points near a wall, and its length
 
 
-def wall_holes(grid: PointGrid, wall: Wall) -> list[tuple[str, Box]]:
+def wall_holes(grid: PointGrid, wall: Wall, face: Face | None = None) -> list[tuple[str, Box]]:
     """("door" | "window", box) of every hole through the wall: those of its face image,
-    then the windows its reveals outline (the same window may be in both)."""
-    return image_holes(grid, wall) + [("window", box) for box in reveal_windows(grid, wall)]
+    then the windows its reveals outline (the same window may be in both). `face`: the
+    wall's `face_points`, where the caller has them already."""
+    face = face if face is not None else face_points(grid, wall)
+    return image_holes(face, wall) + [("window", box) for box in reveal_windows(face, wall)]
 
 
 def floor_hole_kind(width: float, height: float) -> str | None:
@@ -72,7 +75,7 @@ def box_shape(wall: Wall, box: Box) -> dict:
     return {"position": (float(xy[0]), float(xy[1]), (z0 + z1) / 2), "width": s1 - s0, "height": z1 - z0}
 
 
-def face_points(grid: PointGrid, wall: Wall):
+def face_points(grid: PointGrid, wall: Wall) -> Face:
     """(s, z, d, length): the points near the wall's line, along it from its first corner,
     height, and across it (d: towards the room, the wall's left); and the wall's length."""
     a, b = np.array(wall.a[:2]), np.array(wall.b[:2])
@@ -84,10 +87,11 @@ def face_points(grid: PointGrid, wall: Wall):
     return s[keep], xyz[keep, 2], d[keep], length
 
 
-def image_holes(grid: PointGrid, wall: Wall) -> list[tuple[str, Box]]:
-    """("door" | "window", box) of the holes the wall's face image shows that go through it.
-    The image's cells are sized to the face's density (about four points each, 4–15 cm)."""
-    s, z, d, length = face_points(grid, wall)
+def image_holes(face: Face, wall: Wall) -> list[tuple[str, Box]]:
+    """("door" | "window", box) of the holes the wall's face image (`face_points`) shows
+    that go through it. The image's cells are sized to the face's density (about four
+    points each, 4–15 cm)."""
+    s, z, d, length = face
     base = geometry.wall_base(wall)
     on = np.abs(d) < FACE_BAND
     if np.count_nonzero(on) < 30 or length < 0.5 or wall.height <= 0:
@@ -149,13 +153,13 @@ def _widened(occupied: np.ndarray, k0: int, k1: int, i0: int, i1: int) -> tuple[
     return k0, k1
 
 
-def reveal_windows(grid: PointGrid, wall: Wall) -> list[Box]:
+def reveal_windows(face: Face, wall: Wall) -> list[Box]:
     """Windows found from their reveals: behind an outside wall's face there are no points
     but an opening's jambs, sill, head and frame, so each cluster of them along the wall
     outlines a window — where the face is open inside it. This finds the windows a
     sparse face hides from the hole image (its cells must be coarse there). A partition
-    (its other face fills the space behind) shows none."""
-    s, z, d, length = face_points(grid, wall)
+    (its other face fills the space behind) shows none. `face`: the wall's `face_points`."""
+    s, z, d, length = face
     base = geometry.wall_base(wall)
     behind = behind_face(d) & (z > base + 0.1) & (z < base + wall.height - 0.05)
     if np.count_nonzero(behind) < REVEAL_MIN or length < 0.5:
@@ -281,7 +285,7 @@ def _longest_gap(column: np.ndarray, hidden: np.ndarray) -> tuple[int, int] | No
     return best
 
 
-def face_density(grid: PointGrid, wall: Wall) -> float:
-    """Points per m² on the wall's face."""
-    s, z, d, length = face_points(grid, wall)
+def face_density(face: Face, wall: Wall) -> float:
+    """Points per m² on the wall's face (`face_points`)."""
+    _, _, d, length = face
     return np.count_nonzero(np.abs(d) < FACE_BAND) / max(length * wall.height, 1e-6)

@@ -253,7 +253,7 @@ def test_a_corner_cut_by_a_diagonal_wall_is_cut():
 
 
 def test_a_window_in_a_sparsely_scanned_wall_is_found_from_its_reveal():
-    from model_runtime.refine.holes import image_holes, reveal_windows
+    from model_runtime.refine.holes import face_points, image_holes, reveal_windows
     from model_runtime.refine.grid import PointGrid
     rng = np.random.default_rng(5)
     # A 4 m outside wall (y = 0, room at y > 0) scanned sparsely, random points at ~60 per m²,
@@ -263,13 +263,13 @@ def test_a_window_in_a_sparsely_scanned_wall_is_found_from_its_reveal():
     xyz = np.r_[pts, _window_reveal(rng, 1.5, 2.0, 1.2, 1.7, step=0.03)]
     wall = Wall(0, (0.0, 0.0, 0.0), (4.0, 0.0, 0.0), 2.6)
     grid = PointGrid(xyz)
-    assert not [h for k, h in image_holes(grid, wall) if k == "window"]  # the face alone is too sparse to show it
-    (s0, s1, z0, z1), = reveal_windows(grid, wall)
+    assert not [h for k, h in image_holes(face_points(grid, wall), wall) if k == "window"]  # the face alone is too sparse to show it
+    (s0, s1, z0, z1), = reveal_windows(face_points(grid, wall), wall)
     assert s0 == pytest.approx(1.5, abs=0.06) and s1 == pytest.approx(2.0, abs=0.06)
     assert z0 == pytest.approx(1.2, abs=0.06) and z1 == pytest.approx(1.7, abs=0.06)
     # Behind a partition's face stands its other face, all along: no reveal windows there.
     other = rng.uniform([0, -0.15, 0], [4, -0.15, 2.6], (2000, 3))
-    assert reveal_windows(PointGrid(np.r_[xyz, other]), wall) == []
+    assert reveal_windows(face_points(PointGrid(np.r_[xyz, other]), wall), wall) == []
 
 
 def test_a_rooms_ceiling_is_the_highest_strong_level_not_a_wardrobe_top():
@@ -298,7 +298,7 @@ def test_a_sheared_plans_walls_keep_their_measured_slant():
 
 
 def test_a_window_above_a_cabinet_is_found_to_its_full_width():
-    from model_runtime.refine.holes import image_holes
+    from model_runtime.refine.holes import face_points, image_holes
     from model_runtime.refine.grid import PointGrid
     rng = np.random.default_rng(8)
     # A 4 m wall (y = 0) with a 1.6 m window (x 1…2.6, z 1.2…2.2) and its reveal; a cabinet
@@ -308,7 +308,7 @@ def test_a_window_above_a_cabinet_is_found_to_its_full_width():
     cabinet = _face(rng, (1.8, 0.4), (3.2, 0.4), 0.0, 1.4)
     xyz = np.r_[face, cabinet, _window_reveal(rng, 1.0, 2.6, 1.2, 2.2)]
     wall = Wall(0, (0.0, 0.0, 0.0), (4.0, 0.0, 0.0), 2.6)
-    windows = [box for kind, box in image_holes(PointGrid(xyz), wall) if kind == "window"]
+    windows = [box for kind, box in image_holes(face_points(PointGrid(xyz), wall), wall) if kind == "window"]
     assert len(windows) == 1
     s0, s1, z0, z1 = windows[0]
     assert s0 == pytest.approx(1.0, abs=0.1) and s1 == pytest.approx(2.6, abs=0.1)
@@ -316,7 +316,7 @@ def test_a_window_above_a_cabinet_is_found_to_its_full_width():
 
 def test_a_narrow_window_on_a_coarse_image_is_found():
     from model_runtime.refine.grid import PointGrid
-    from model_runtime.refine.holes import image_holes
+    from model_runtime.refine.holes import face_points, image_holes
     rng = np.random.default_rng(11)
     # A 0.4 m wide window (s 2.0…2.4, z 1.0…2.2) on a face seen at 6 cm spacing: the image's
     # cells are 12 cm, and the edge cells hold the frame's points, so only two or three
@@ -324,7 +324,7 @@ def test_a_narrow_window_on_a_coarse_image_is_found():
     face = _face(rng, (0, 0), (4, 0), 0.0, 2.6, holes=[(2.0, 2.4, 1.0, 2.2)], step=0.06)
     xyz = np.r_[face, _window_reveal(rng, 2.0, 2.4, 1.0, 2.2, step=0.06)]
     wall = Wall(0, (0.0, 0.0, 0.0), (4.0, 0.0, 0.0), 2.6)
-    windows = [box for kind, box in image_holes(PointGrid(xyz), wall) if kind == "window"]
+    windows = [box for kind, box in image_holes(face_points(PointGrid(xyz), wall), wall) if kind == "window"]
     assert len(windows) == 1 and windows[0][0] == pytest.approx(2.0, abs=0.13) and windows[0][1] == pytest.approx(2.4, abs=0.13)
 
 

@@ -104,7 +104,7 @@ def test_a_windows_sill_is_read_from_its_reveal_where_the_wall_below_it_was_bare
     # below its sill the face was not scanned, so the face's empty run goes on down past
     # the sill, but the sill's surface through the wall shows where it is.
     from model_runtime.refine.grid import PointGrid
-    from model_runtime.refine.holes import face_density
+    from model_runtime.refine.holes import face_density, face_points
     from model_runtime.refine.openings import SEARCH, fit_opening
     rng = np.random.default_rng(6)
     xyz, walls = _box_room(rng, door=(1.4, 2.6, 0.9, 1.9))
@@ -117,7 +117,7 @@ def test_a_windows_sill_is_read_from_its_reveal_where_the_wall_below_it_was_bare
     grid = PointGrid(xyz)
     predicted = Window(2000, 0, -1, (2.0, 0.0, 1.3), 1.1, 1.1)
     # Half a metre from where the face's run ends: as far as the geometric method reads a hole's reveal.
-    fit = fit_opening(grid, predicted, walls[0], None, face_density(grid, walls[0]), level_reach=SEARCH)
+    fit = fit_opening(grid, predicted, walls[0], None, face_density(face_points(grid, walls[0]), walls[0]), level_reach=SEARCH)
     window = fit.opening
     assert window.position[2] - window.height / 2 == pytest.approx(0.9, abs=0.02)  # the sill
     assert window.position[2] + window.height / 2 == pytest.approx(1.9, abs=0.02)
@@ -130,7 +130,7 @@ def test_a_doors_jambs_are_read_from_its_reveal_where_an_open_leaf_narrows_its_h
     # from the hinge at s = 2.4: near the face the leaf's points fill the doorway's last
     # 10 cm, but the jambs through the wall stand where the hole ends.
     from model_runtime.refine.grid import PointGrid
-    from model_runtime.refine.holes import face_density
+    from model_runtime.refine.holes import face_density, face_points
     from model_runtime.refine.openings import fit_opening
     rng = np.random.default_rng(7)
     xyz, walls = _box_room(rng, door=(1.5, 2.4, -1.0, 2.1))
@@ -142,7 +142,7 @@ def test_a_doors_jambs_are_read_from_its_reveal_where_an_open_leaf_narrows_its_h
     xyz = np.r_[xyz, jambs, leaf] + rng.normal(0, 0.003, (len(xyz) + len(jambs) + len(leaf), 3))
     grid = PointGrid(xyz)
     predicted = Door(1000, 0, -1, (1.95, 0.0, 1.0), 0.8, 2.0)
-    fit = fit_opening(grid, predicted, walls[0], None, face_density(grid, walls[0]))
+    fit = fit_opening(grid, predicted, walls[0], None, face_density(face_points(grid, walls[0]), walls[0]))
     door = fit.opening
     assert door.width == pytest.approx(0.9, abs=0.02) and door.position[0] == pytest.approx(1.95, abs=0.01)
     assert door.height == pytest.approx(2.1, abs=0.03) and fit.edges_found >= 3 and not fit.sill_seen
@@ -251,6 +251,23 @@ def test_far_outliers_do_not_size_the_grid():
 
     scene, _ = reconstruct(np.concatenate([xyz, far]))
     assert len(scene.walls) == 4
+
+
+def test_the_extent_drops_nan_inf_and_far_points_without_warnings():
+    import warnings
+
+    from model_runtime.refine.grid import within_extent
+
+    rng = np.random.default_rng(12)
+    room = rng.uniform([0, 0, 0], [5, 4, 2.5], (5000, 3))
+    bad = np.array([[np.nan, 1.0, 1.0], [1.0, np.inf, 1.0], [np.inf, -np.inf, 0.0], [1e308, 1e308, 1e308],
+                    [2.0, 2.0, -np.inf], [9.0e5, 1.0, 1.0]])
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")  # an inf + -inf or an overflow must not warn
+        kept = within_extent(np.concatenate([room[:2500], bad, room[2500:]]))
+    assert kept.shape == room.shape and np.array_equal(kept, room)
+    assert np.shares_memory(within_extent(room), room)  # nothing to drop: the points themselves, no copy
+    assert within_extent(np.zeros((0, 3))).shape == (0, 3)
 
 
 def test_a_dense_scan_is_thinned_the_same_way_every_run_and_fits_as_well():
