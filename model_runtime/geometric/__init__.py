@@ -39,7 +39,7 @@ from .corners import cut_corners
 from .directions import from_oblique, to_oblique, wall_normals
 from .openings import find_openings
 from .partitions import separate_shared_lines
-from .rooms import ceiling_map, face_lines, free_walls, room_cells, room_loops, wall_edges, walls_of_rooms
+from .rooms import FLOOR_Z, ceiling_map, face_lines, free_walls, room_cells, room_loops, wall_edges, walls_of_rooms
 
 CEILING_ABOVE = 1.8  # m: no ceiling is lower
 CEILING_SHARE = 0.3  # of the strongest level above CEILING_ABOVE, for the highest to be the ceiling
@@ -70,7 +70,7 @@ def reconstruct(xyz: np.ndarray) -> tuple[Scene, GeometricReport]:
     xs, ys = face_lines(oblique, ceiling)
     report.lines = len(xs) + len(ys)
     grid = wall_edges(oblique, xs, ys, ceiling)
-    labels = room_cells(grid)
+    labels = room_cells(grid, oblique[np.abs(xyz[:, 2]) < FLOOR_Z, :2])
     loops = room_loops(grid, labels)
     flat = (xyz[:, 2] < 0.08) | (xyz[:, 2] > ceiling - 0.08)  # floor and ceiling: they run up to each room's own faces
     loops = separate_shared_lines(loops, oblique[flat, :2])

@@ -42,6 +42,9 @@ MIN_ROOM_AREA = 1.5  # m²
 MIN_ROOM_WIDTH = 0.7  # m: a room's floor area over its longest side; a corridor is wider
 MIN_FREE_WALL = 1.0  # m
 MIN_EDGE = 0.25  # m: a room's boundary step shorter than this is a reveal or a frame, not a wall
+FLOOR_BIN = 0.1  # m: squares of the floor counted as seen or not
+FLOOR_SEEN = 0.5  # share of a cell's floor seen for walls in two directions to enclose it
+FLOOR_Z = 0.08  # m: points this close to the floor (z = 0) are the floor
 
 
 @dataclass
@@ -146,20 +149,44 @@ def _fill_gaps(edges: np.ndarray, lengths: np.ndarray) -> None:
             edges[k0 + 1:k1] = True
 
 
-def _enclosed(grid: Grid) -> np.ndarray:
+def _enclosed(grid: Grid, floor: np.ndarray | None = None) -> np.ndarray:
     """Cells with a wall ahead in at least three of the four axis directions. Asking for
     three, not all four, keeps a room whose wall the scan left a gap in: a flood from
-    outside would pour through the gap and take the whole room."""
+    outside would pour through the gap and take the whole room. A cell with walls in two
+    directions is enclosed too where the scan saw its floor (`floor`: the floor points'
+    x, y) over FLOOR_SEEN of it: beside a cut corner the wall ahead is a diagonal, which
+    no axis direction meets, and outside the rooms no floor is seen."""
     wx, wy = grid.wall_x.astype(int), grid.wall_y.astype(int)  # (nx + 1, ny), (ny + 1, nx)
     left = np.cumsum(wx, 0)[:-1] > 0  # a wall on some line x_k, k <= i
     right = np.cumsum(wx[::-1], 0)[::-1][1:] > 0  # on some line k >= i + 1
     below = (np.cumsum(wy, 0)[:-1] > 0).T
     above = (np.cumsum(wy[::-1], 0)[::-1][1:] > 0).T
-    return (left.astype(int) + right + below + above) >= 3
+    walled = left.astype(int) + right + below + above
+    if floor is None or len(floor) == 0:
+        return walled >= 3
+    return (walled >= 3) | ((walled == 2) & (floor_seen(grid, floor) >= FLOOR_SEEN))
 
 
-def room_cells(grid: Grid) -> np.ndarray:
-    """(len(xs) - 1, len(ys) - 1) labels: -1 outside or solid, else the room's index."""
+def floor_seen(grid: Grid, floor: np.ndarray) -> np.ndarray:
+    """(len(xs) - 1, len(ys) - 1): the share of each cell's FLOOR_BIN squares with floor points."""
+    nx, ny = len(grid.xs) - 1, len(grid.ys) - 1
+    fx = np.arange(grid.xs[0] + FLOOR_BIN / 2, grid.xs[-1], FLOOR_BIN)  # the squares' centres
+    fy = np.arange(grid.ys[0] + FLOOR_BIN / 2, grid.ys[-1], FLOOR_BIN)
+    hit = np.zeros((len(fx), len(fy)), bool)
+    ij = np.floor((floor - (grid.xs[0], grid.ys[0])) / FLOOR_BIN).astype(np.int64)
+    keep = (ij[:, 0] >= 0) & (ij[:, 0] < len(fx)) & (ij[:, 1] >= 0) & (ij[:, 1] < len(fy))
+    hit[ij[keep, 0], ij[keep, 1]] = True
+    ci = np.clip(np.searchsorted(grid.xs, fx) - 1, 0, nx - 1)  # the cell each square lies in
+    cj = np.clip(np.searchsorted(grid.ys, fy) - 1, 0, ny - 1)
+    cell = (ci[:, None] * ny + cj[None, :]).ravel()
+    seen = np.bincount(cell, weights=hit.ravel(), minlength=nx * ny)
+    total = np.bincount(cell, minlength=nx * ny)
+    return (seen / np.maximum(total, 1)).reshape(nx, ny)
+
+
+def room_cells(grid: Grid, floor: np.ndarray | None = None) -> np.ndarray:
+    """(len(xs) - 1, len(ys) - 1) labels: -1 outside or solid, else the room's index.
+    `floor`: the floor points' x, y (see `_enclosed`)."""
     nx, ny = len(grid.xs) - 1, len(grid.ys) - 1
     if nx < 1 or ny < 1:
         return np.full((max(nx, 0), max(ny, 0)), -1)
@@ -183,7 +210,7 @@ def room_cells(grid: Grid) -> np.ndarray:
         if j < ny - 1 and not grid.wall_y[j + 1, i]:
             yield i, j + 1
 
-    outside = ~_enclosed(grid)
+    outside = ~_enclosed(grid, floor)
     labels = np.full((nx, ny), -1)
     areas = []
     for i in range(nx):

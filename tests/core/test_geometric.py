@@ -133,6 +133,26 @@ def test_a_wall_gap_does_not_lose_the_room():
     assert sorted(loop) == [(0.0, 0.0), (0.0, 3.0), (4.0, 0.0), (4.0, 3.0)]
 
 
+def test_a_cells_floor_seen_encloses_it_beside_a_cut_corner():
+    """An octagonal room's corner cell: its walls ahead are the straight wall to the east
+    and the one to the north; west and south it meets only the diagonal, which no grid
+    edge is. Its floor, seen, says it is in the room; unseen, it stays outside (as the
+    corner of an L-shaped room's neighbour, where no floor is seen, must)."""
+    xs, ys = np.array([0.0, 1.0, 4.0]), np.array([0.0, 1.0, 3.0])
+    wall_x = np.zeros((3, 2), bool)
+    wall_y = np.zeros((3, 2), bool)
+    wall_x[0, 1] = wall_x[2, :] = True  # west (above the corner) and east walls
+    wall_y[0, 1] = wall_y[2, :] = True  # south (right of the corner) and north walls
+    grid = Grid(xs, ys, wall_x, wall_y)
+    assert room_cells(grid)[0, 0] == -1  # walled in two directions only
+    rng = np.random.default_rng(0)
+    floor = rng.uniform((0.0, 0.0), (1.0, 1.0), (3000, 2))
+    floor = floor[floor.sum(1) > 0.4]  # the corner's diagonal cuts off a small triangle: most of the cell is floor
+    labels = room_cells(grid, floor)
+    assert (labels == 0).all()
+    assert room_cells(grid, floor[:3])[0, 0] == -1  # a few stray points are no floor
+
+
 def _wall(i, a, b, conf):
     return Wall(i, (*a, 0.0), (*b, 0.0), 2.5, extra={"confidence": f"{conf:.2f}"})
 
