@@ -44,6 +44,8 @@ from .rooms import FLOOR_Z, ceiling_map, face_lines, free_walls, room_cells, roo
 CEILING_ABOVE = 1.8  # m: no ceiling is lower
 CEILING_SHARE = 0.3  # of the strongest level above CEILING_ABOVE, for the highest to be the ceiling
 FREE_WALL_CONFIDENCE = 0.3  # a wall of no room is kept only if the points cover this much of it
+CORNER_BAND = 1.4  # m below the ceiling: the points a cut corner's diagonal is looked for in (a short diagonal
+# has few points in a sparse scan's top 0.7 m, and the vote for its line holds against the odd cabinet top)
 MEASURED_BAND = 0.14  # m: how far from a measured face line the refinement looks for its surface
 
 
@@ -74,8 +76,8 @@ def reconstruct(xyz: np.ndarray) -> tuple[Scene, GeometricReport]:
     loops = room_loops(grid, labels)
     flat = (xyz[:, 2] < 0.08) | (xyz[:, 2] > ceiling - 0.08)  # floor and ceiling: they run up to each room's own faces
     loops = separate_shared_lines(loops, oblique[flat, :2])
-    near_ceiling = (xyz[:, 2] > ceiling - 0.7) & (xyz[:, 2] < ceiling - 0.06)  # walls reach up there; furniture rarely
-    loops = cut_corners(loops, oblique[near_ceiling, :2])
+    upper = (xyz[:, 2] > ceiling - CORNER_BAND) & (xyz[:, 2] < ceiling - 0.06)  # walls reach up there; most furniture not
+    loops = cut_corners(loops, oblique[upper, :2])
     report.rooms = len(loops)
     levels = _room_levels(oblique, ceiling, grid.xs, grid.ys, labels)
     loops = [[tuple(p) for p in from_oblique(np.array(loop), normals)] for loop in loops]

@@ -3,8 +3,8 @@
 The rooms are found in two wall directions, so a corner cut by a short diagonal wall
 (a bay, a chamfered outside corner) comes out square — or, where the grid's cells
 cannot follow the diagonal, as a staircase of two walls without points. Both are
-recognised from the points near the ceiling, where walls reach and furniture rarely
-does:
+recognised from the points in the upper part of the room, where walls reach and most
+furniture does not:
 
     a square corner whose two walls have no points for the last stretch before it, or
     a staircase (convex, concave, convex) whose two middle walls have none, taken as
@@ -123,7 +123,7 @@ def _strongest_diagonal(pts: np.ndarray) -> np.ndarray:
 
 def cut_corners(loops, top: np.ndarray):
     """The loops with their diagonally cut corners. top: (n, 2) oblique coordinates of the
-    points near the ceiling."""
+    points in the upper part of the room."""
     out = []
     for loop in loops:
         loop = [np.array(p, float) for p in loop]
