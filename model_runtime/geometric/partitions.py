@@ -6,7 +6,10 @@ the two rooms' loops share one line, and one room's wall stands on the other roo
 face. Which one it is, and where its own face lies, the floor and the ceiling show:
 they run up to each room's own face, so the room whose wall is misplaced has a strip
 without floor or ceiling points along it, as wide as the partition is thick. That
-room's boundary moves across the strip. numpy only.
+room's boundary moves across the strip. Where the floor is too sparse to show where it
+begins (a semi-dense scan), the far face's own foot and top — the floor's and the
+ceiling's points on it — are a row of points beyond an empty strip, and mark it as
+well. numpy only.
 
 Works on the room loops in the frame where both wall families are axis-aligned
 (`directions.to_oblique`), before walls are made of them.
@@ -24,6 +27,9 @@ BIN = 0.02  # m
 REFERENCE = 0.35  # m: beyond this the floor is the room's own (no partition is this thick)
 STRIP = (0.06, 0.35)  # m: an empty strip this wide is a partition's body (the generator's and real walls: 10–25 cm)
 OWN_FACE = BIN  # m: the room owning the face has floor points this close to it
+FAR_FACE = 0.5  # a partition's other face has at least this share of the points on this line's foot and top …
+EMPTY_STRIP = 0.2  # … beyond a strip with at most this share per bin
+FAR_FACE_MIN = 20  # points on the line's foot and top, at least, to compare with
 
 
 def _edges(loops):
@@ -60,6 +66,25 @@ def _empty_depth(pq: np.ndarray, axis: int, c: float, lo: float, hi: float, inwa
     return None
 
 
+def _far_face(pq: np.ndarray, axis: int, c: float, lo: float, hi: float, inward: float) -> float | None:
+    """How far into the room a partition's other face stands, where the floor and ceiling
+    are too sparse to show where they begin: the face's own foot and top (the floor's and
+    ceiling's points on it) are a row of points as strong as this line's, beyond an
+    empty strip. None if there is none within STRIP."""
+    along = pq[:, 1 - axis]
+    d = (pq[:, axis] - c) * inward
+    near = (along > lo + END_MARGIN) & (along < hi - END_MARGIN) & (d >= 0) & (d < DEPTH)
+    counts = np.bincount((d[near] / BIN).astype(np.int64), minlength=int(round(DEPTH / BIN)))
+    own = max(counts[0], counts[1])
+    if own < FAR_FACE_MIN:
+        return None
+    first, last = int(round(STRIP[0] / BIN)), int(round(STRIP[1] / BIN))
+    for k in range(first, last):
+        if counts[k] >= FAR_FACE * own and counts[2:k].mean() < EMPTY_STRIP * own:
+            return (k + 0.5) * BIN
+    return None
+
+
 def separate_shared_lines(loops, floor_and_ceiling: np.ndarray):
     """The loops, with each room whose boundary stands on its neighbour's face of a
     partition moved onto its own face. floor_and_ceiling: (n, 2) oblique coordinates of
@@ -76,12 +101,17 @@ def separate_shared_lines(loops, floor_and_ceiling: np.ndarray):
                 continue
             d1 = _empty_depth(floor_and_ceiling, ax1, c1, lo, hi, in1)
             d2 = _empty_depth(floor_and_ceiling, ax2, c2, lo, hi, in2)
-            if d1 is None or d2 is None:
-                continue
-            if STRIP[0] <= d1 <= STRIP[1] and d2 <= OWN_FACE:
+            if d1 is not None and d2 is not None and STRIP[0] <= d1 <= STRIP[1] and d2 <= OWN_FACE:
                 moves[(r1, k1)] = (d1, ax1, in1)
-            elif STRIP[0] <= d2 <= STRIP[1] and d1 <= OWN_FACE:
+            elif d1 is not None and d2 is not None and STRIP[0] <= d2 <= STRIP[1] and d1 <= OWN_FACE:
                 moves[(r2, k2)] = (d2, ax2, in2)
+            else:  # a sparse floor: the other face's own foot and top show it
+                f1 = _far_face(floor_and_ceiling, ax1, c1, lo, hi, in1)
+                f2 = _far_face(floor_and_ceiling, ax2, c2, lo, hi, in2)
+                if f1 is not None and f2 is None:
+                    moves[(r1, k1)] = (f1, ax1, in1)
+                elif f2 is not None and f1 is None:
+                    moves[(r2, k2)] = (f2, ax2, in2)
     for (r, k), (depth, axis, inward) in moves.items():
         loop = loops[r]
         for p in (loop[k], loop[(k + 1) % len(loop)]):  # the neighbouring edges lengthen or shorten with it

@@ -249,6 +249,24 @@ def test_a_partition_seen_from_one_side_moves_the_other_room_onto_its_own_face()
     assert separate_shared_lines(loops, both)[1] == [tuple(map(float, p)) for p in loops[1]]
 
 
+def test_a_partition_seen_from_one_side_on_a_sparse_floor_is_read_from_its_faces_feet():
+    """A semi-dense scan sees little floor: a few points per 2 cm bin either side, so where
+    the floor begins tells nothing. The faces' own feet and tops (the floor and ceiling
+    points on them) still line both faces of the partition: 20 cm apart, on room 1's side."""
+    from model_runtime.geometric.partitions import separate_shared_lines
+    rng = np.random.default_rng(4)
+    sparse = np.r_[rng.uniform([0, 0], [4, 3], (150, 2)), rng.uniform([4.2, 0], [7, 3], (100, 2))]
+    feet = np.r_[np.c_[rng.normal(4.0, 0.004, 300), rng.uniform(0, 3, 300)],  # room 0's face: its foot and top
+                 np.c_[rng.normal(4.2, 0.004, 300), rng.uniform(0, 3, 300)]]  # room 1's face, unseen above the foot
+    loops = [[(0, 0), (4, 0), (4, 3), (0, 3)], [(4, 0), (7, 0), (7, 3), (4, 3)]]
+    moved = separate_shared_lines(loops, np.r_[sparse, feet])
+    assert moved[0] == [tuple(map(float, p)) for p in loops[0]]
+    assert np.allclose([x for x, _ in moved[1]], [4.2, 7, 7, 4.2], atol=0.02)  # within the far face's 2 cm bin
+    # The far face's foot missing too (an outside wall, a room beyond not scanned): nothing moves.
+    alone = np.r_[sparse, feet[:300]]
+    assert separate_shared_lines(loops, alone) == [[tuple(map(float, p)) for p in loop] for loop in loops]
+
+
 def test_a_corner_cut_by_a_diagonal_wall_is_cut():
     from model_runtime.geometric.corners import cut_corners
     rng = np.random.default_rng(4)
