@@ -12,6 +12,7 @@ import numpy as np
 
 SEARCH = math.radians(40.0)  # how far from its axis a family's direction is looked for
 COARSE, FINE = math.radians(0.5), math.radians(0.05)
+COARSE_POINTS = 20_000  # at most this many points (evenly spread) take part in the coarse search
 BIN = 0.02  # m
 CLEARLY = 1.3  # a turned family must be this much sharper than the axis itself to be taken
 MIN_APART = math.radians(20.0)  # the two families' normals must differ at least this much
@@ -29,7 +30,7 @@ def _sharpness(xy: np.ndarray, angles: np.ndarray) -> np.ndarray:
 
 def _best_normal(xy: np.ndarray, axis_angle: float) -> float:
     coarse = axis_angle + np.arange(-SEARCH, SEARCH + COARSE / 2, COARSE)
-    scores = _sharpness(xy, coarse)
+    scores = _sharpness(xy[::-(-len(xy) // COARSE_POINTS)], coarse)  # the coarse peak needs no dense scan's every point
     best = float(coarse[int(np.argmax(scores))])
     fine = best + np.arange(-COARSE, COARSE + FINE / 2, FINE)
     best = float(fine[int(np.argmax(_sharpness(xy, fine)))])

@@ -57,13 +57,17 @@ class Grid:
 
 def ceiling_map(xyz: np.ndarray, cell: float = CEILING_CELL):
     """Per point, the ceiling height above it: a high quantile of the heights in its map cell."""
+    if len(xyz) == 0:
+        return np.zeros(0)
     ij = np.floor(xyz[:, :2] / cell).astype(np.int64)
-    _, inverse = np.unique(ij, axis=0, return_inverse=True)
-    inverse = inverse.ravel()
-    order = np.lexsort((xyz[:, 2], inverse))
-    counts = np.bincount(inverse)
-    starts = np.r_[0, np.cumsum(counts)[:-1]]
+    ij -= ij.min(0)
+    key = ij[:, 0] * (int(ij[:, 1].max()) + 1) + ij[:, 1]  # one integer per cell: a 1D sort, not a sort of rows
+    order = np.lexsort((xyz[:, 2], key))  # by cell, then by height within it
+    starts = np.flatnonzero(np.r_[True, key[order][1:] != key[order][:-1]])
+    counts = np.diff(np.r_[starts, len(order)])
     top = xyz[order[starts + np.floor(0.98 * (counts - 1)).astype(np.int64)], 2]  # 98th percentile per cell
+    inverse = np.empty(len(xyz), np.int64)
+    inverse[order] = np.repeat(np.arange(len(starts)), counts)  # each point's cell, in the cells' order
     return top[inverse]
 
 

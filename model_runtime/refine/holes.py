@@ -275,13 +275,20 @@ def _runs(mask: np.ndarray) -> list[tuple[int, int]]:
 def _longest_gap(column: np.ndarray, hidden: np.ndarray) -> tuple[int, int] | None:
     """The longest run of empty cells with points below it (a sill; a tall window may
     reach the ceiling, so points above are not asked for), of those not mostly hidden by
-    something in front of the wall (a sofa below a window leaves a longer gap)."""
-    best = None
-    for k0, k1 in _runs(~column):
-        if hidden[k0:k1].mean() >= SHADOW:
+    something in front of the wall (a sofa below a window leaves a longer gap). Plain
+    Python over one column: it runs for every column of every wall, where numpy's calls
+    cost more than the few dozen cells."""
+    seen, covered = column.tolist(), hidden.tolist()
+    best, k, n = None, 0, len(seen)
+    while k < n:
+        if seen[k]:
+            k += 1
             continue
-        if k0 > 0 and (best is None or k1 - k0 > best[1] - best[0]):
-            best = (k0, k1)
+        k0 = k
+        while k < n and not seen[k]:
+            k += 1
+        if k0 > 0 and sum(covered[k0:k]) < SHADOW * (k - k0) and (best is None or k - k0 > best[1] - best[0]):
+            best = (k0, k)
     return best
 
 
