@@ -79,10 +79,17 @@ def choose(network: Scene, geometric: Scene) -> tuple[Scene, dict]:
 
 
 def _with_openings_of(network: Scene, geometric: Scene) -> Scene:
-    """The network's walls with the geometric method's doors and windows on them."""
+    """The network's walls with the geometric method's doors and windows on them, each on
+    a network wall parallel to the wall it was found in (an opening's rectangle stands
+    along its wall: on a wall at another angle it would be turned off its hole)."""
     if not geometric.openings:
         return network
-    moved = [geometry.attach_opening(replace(o, wall0_id=-1, wall1_id=-1), network.walls) for o in geometric.openings]
+    walls = geometric.wall_by_id()
+    moved = []
+    for o in geometric.openings:
+        found_in = walls.get(o.wall0_id)
+        along = [w for w in network.walls if found_in is None or geometry.are_parallel(w, found_in)]
+        moved.append(geometry.attach_opening(replace(o, wall0_id=-1, wall1_id=-1), along))
     moved = [o for o in moved if o is not None]
     return without_overlaps(Scene(walls=list(network.walls), doors=[o for o in moved if isinstance(o, Door)],
                                   windows=[o for o in moved if not isinstance(o, Door)], bboxes=list(network.bboxes)))

@@ -220,6 +220,10 @@ def test_hybrid_puts_the_geometric_openings_on_the_networks_walls():
     assert len(chosen.windows) == 1 and chosen.windows[0].wall0_id == 0  # on the network's wall; the stray one is left out
     assert chosen.windows[0].position == (2.0, 0.01, 1.4)
     assert choose(network, Scene(walls=found.walls))[0].windows == network.windows  # none found: the network's stay
+    # A window found in a north-south wall goes on no east-west wall of the network, however near:
+    # its rectangle would be turned a right angle off its hole.
+    across = Scene(walls=[_wall(6, (2.2, -1), (2.2, 1), 0.5)], windows=[Window(2000, 6, -1, (2.2, 0.05, 1.4), 0.8, 1.0)])
+    assert choose(network, across)[0].windows == []
 
 
 def test_a_rooms_boundary_loses_its_few_centimetre_steps():
