@@ -10,8 +10,10 @@ walls nor leaving real ones out pays; a stretch of surface counts once, so writi
 wall twice gains nothing. The network's scene is taken when its support
 exceeds the geometric one's by MARGIN (a share of the larger), or when the geometric
 method found no walls — a walk that closed no room still gets the network's reading
-of it, its confidences telling the user which entities to check — and then carries
-the geometric method's doors and windows where they fit its walls (the network
+of it, its confidences telling the user which entities to check — and then takes in
+the geometric walls it missed that the points show (confidence at least CLEAR, not
+along a wall of its own), and carries the geometric method's doors and windows where
+they fit its walls, each on one parallel to the wall it was found in (the network
 places few openings yet). Otherwise the geometric scene stands: where both explain
 the points equally, the one read from the points is the exact one.
 numpy only.
@@ -29,6 +31,7 @@ from .refine import confidence
 DOUBT = 0.25
 MARGIN = 0.20
 SAME_SURFACE = 0.1  # m: walls this close along one line stand on one surface
+CLEAR = 0.3  # a geometric wall this well supported (a third of it covered, tightly) is added where the network has none
 
 
 def support(scene: Scene) -> float:
@@ -72,10 +75,23 @@ def choose(network: Scene, geometric: Scene) -> tuple[Scene, dict]:
     s_net, s_geo = support(network), support(geometric)
     take_network = not geometric.walls or s_net > s_geo + MARGIN * max(abs(s_net), abs(s_geo), 1e-9)
     take_geometric = not take_network
-    chosen = geometric if take_geometric else _with_openings_of(network, geometric)
+    chosen = geometric if take_geometric else _with_openings_of(_with_walls_it_missed(network, geometric), geometric)
     return chosen, {
         "chosen": "geometric" if take_geometric else "network",
         "support": {"network": round(s_net, 3), "geometric": round(s_geo, 3)}}
+
+
+def _with_walls_it_missed(network: Scene, geometric: Scene) -> Scene:
+    """The network's scene plus the geometric walls it missed that the points show
+    clearly: confidence at least CLEAR, and at most half their length along a network
+    wall. They get ids after the network's."""
+    first = max((w.id for w in network.walls), default=-1) + 1
+    missed = [w for w in geometric.walls if (confidence(w) or 0.0) >= CLEAR
+              and _overlap(w, network.walls) < 0.5 * geometry.wall_vector(w)[1]]
+    if not missed:
+        return network
+    walls = list(network.walls) + [replace(w, id=first + k) for k, w in enumerate(missed)]
+    return replace(network, walls=walls)
 
 
 def _with_openings_of(network: Scene, geometric: Scene) -> Scene:

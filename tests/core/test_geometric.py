@@ -220,10 +220,26 @@ def test_hybrid_puts_the_geometric_openings_on_the_networks_walls():
     assert len(chosen.windows) == 1 and chosen.windows[0].wall0_id == 0  # on the network's wall; the stray one is left out
     assert chosen.windows[0].position == (2.0, 0.01, 1.4)
     assert choose(network, Scene(walls=found.walls))[0].windows == network.windows  # none found: the network's stay
-    # A window found in a north-south wall goes on no east-west wall of the network, however near:
-    # its rectangle would be turned a right angle off its hole.
-    across = Scene(walls=[_wall(6, (2.2, -1), (2.2, 1), 0.5)], windows=[Window(2000, 6, -1, (2.2, 0.05, 1.4), 0.8, 1.0)])
+    # A window found in a north-south wall (too little seen to be added to the network's scene)
+    # goes on no east-west wall of the network, however near: its rectangle would be turned
+    # a right angle off its hole.
+    across = Scene(walls=[_wall(6, (2.2, -1), (2.2, 1), 0.2)], windows=[Window(2000, 6, -1, (2.2, 0.05, 1.4), 0.8, 1.0)])
     assert choose(network, across)[0].windows == []
+
+
+def test_hybrid_adds_the_walls_the_network_missed_that_the_points_show():
+    from model_runtime.language import Window
+
+    network = Scene(walls=[_wall(0, (0, 0), (4, 0), 0.9), _wall(1, (4, 0), (4, 3), 0.9), _wall(2, (4, 3), (0, 3), 0.9)])
+    found = Scene(walls=[_wall(0, (0, 0.01), (4, 0.01), 0.5),  # the network has it
+                         _wall(1, (0, 3), (0, 0), 0.6),  # the network missed it; the points show it
+                         _wall(2, (6, 0), (6, 3), 0.1)],  # barely seen: not taken
+                  windows=[Window(2000, 1, -1, (0.0, 1.5, 1.4), 1.0, 1.0)])
+    chosen, info = choose(network, found)
+    assert info["chosen"] == "network"
+    assert [(w.id, w.a[:2], w.b[:2]) for w in chosen.walls] == [(0, (0, 0), (4, 0)), (1, (4, 0), (4, 3)), (2, (4, 3), (0, 3)),
+                                                                 (3, (0, 3), (0, 0))]
+    assert [(o.wall0_id, o.position) for o in chosen.windows] == [(3, (0.0, 1.5, 1.4))]  # on the wall it was found in
 
 
 def test_a_rooms_boundary_loses_its_few_centimetre_steps():
