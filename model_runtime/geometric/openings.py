@@ -6,12 +6,12 @@ candidate is then fitted exactly as the refinement fits a predicted opening
 (`refine.openings.fit_opening`; a hole from the floor as a door is), and kept only if
 that finds its edges and the fitted rectangle still has an opening's size: a hole from
 the floor through an outside wall that is no door's size is a window reaching the
-floor. Of two that overlap, a door stands before a window, and the better fit before
-the other — so an opening seen from both faces of a partition is one opening, fitted
-from the face that shows it best. numpy only.
+floor. Of two that overlap, a window whose reveal shows its sill stands first (no door
+has one), then a door, then the better fit — so an opening seen from both faces of a
+partition is one opening, fitted from the face that shows it best. numpy only.
 """
-from __future__ import annotations
 
+from __future__ import annotations
 
 import math
 from dataclasses import replace

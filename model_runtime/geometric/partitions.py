@@ -48,14 +48,19 @@ def _edges(loops):
     return out
 
 
-def _empty_depth(pq: np.ndarray, axis: int, c: float, lo: float, hi: float, inward: float) -> float | None:
-    """How far into the room the floor and ceiling points along this edge begin: the first
-    two bins (from BIN on: the wall's own bottom and top lie on the line) that are each at
-    least half as full as the room is further in."""
+def _depth_counts(pq: np.ndarray, axis: int, c: float, lo: float, hi: float, inward: float) -> np.ndarray:
+    """The floor and ceiling points along this edge (away from its ends), counted in BIN
+    bins by how far into the room they lie, up to DEPTH."""
     along = pq[:, 1 - axis]
     d = (pq[:, axis] - c) * inward
     near = (along > lo + END_MARGIN) & (along < hi - END_MARGIN) & (d >= 0) & (d < DEPTH)
-    counts = np.bincount((d[near] / BIN).astype(np.int64), minlength=int(round(DEPTH / BIN)))
+    return np.bincount((d[near] / BIN).astype(np.int64), minlength=int(round(DEPTH / BIN)))
+
+
+def _empty_depth(counts: np.ndarray) -> float | None:
+    """How far into the room the floor and ceiling points along an edge (`_depth_counts`)
+    begin: the first two bins (from BIN on: the wall's own bottom and top lie on the line)
+    that are each at least half as full as the room is further in."""
     reference = float(np.median(counts[int(round(REFERENCE / BIN)):]))
     if reference < 2:
         return None
@@ -66,15 +71,11 @@ def _empty_depth(pq: np.ndarray, axis: int, c: float, lo: float, hi: float, inwa
     return None
 
 
-def _far_face(pq: np.ndarray, axis: int, c: float, lo: float, hi: float, inward: float) -> float | None:
+def _far_face(counts: np.ndarray) -> float | None:
     """How far into the room a partition's other face stands, where the floor and ceiling
-    are too sparse to show where they begin: the face's own foot and top (the floor's and
-    ceiling's points on it) are a row of points as strong as this line's, beyond an
-    empty strip. None if there is none within STRIP."""
-    along = pq[:, 1 - axis]
-    d = (pq[:, axis] - c) * inward
-    near = (along > lo + END_MARGIN) & (along < hi - END_MARGIN) & (d >= 0) & (d < DEPTH)
-    counts = np.bincount((d[near] / BIN).astype(np.int64), minlength=int(round(DEPTH / BIN)))
+    are too sparse to show where they begin: in the edge's `_depth_counts`, the face's own
+    foot and top (the floor's and ceiling's points on it) are a row of points as strong
+    as this line's, beyond an empty strip. None if there is none within STRIP."""
     own = max(counts[0], counts[1])
     if own < FAR_FACE_MIN:
         return None
@@ -99,15 +100,16 @@ def separate_shared_lines(loops, floor_and_ceiling: np.ndarray):
             lo, hi = max(lo1, lo2), min(hi1, hi2)
             if hi - lo < MIN_OVERLAP:
                 continue
-            d1 = _empty_depth(floor_and_ceiling, ax1, c1, lo, hi, in1)
-            d2 = _empty_depth(floor_and_ceiling, ax2, c2, lo, hi, in2)
-            if d1 is not None and d2 is not None and STRIP[0] <= d1 <= STRIP[1] and d2 <= OWN_FACE:
+            counts1 = _depth_counts(floor_and_ceiling, ax1, c1, lo, hi, in1)
+            counts2 = _depth_counts(floor_and_ceiling, ax2, c2, lo, hi, in2)
+            d1, d2 = _empty_depth(counts1), _empty_depth(counts2)
+            seen = d1 is not None and d2 is not None  # both floors show where they begin
+            if seen and STRIP[0] <= d1 <= STRIP[1] and d2 <= OWN_FACE:
                 moves[(r1, k1)] = (d1, ax1, in1)
-            elif d1 is not None and d2 is not None and STRIP[0] <= d2 <= STRIP[1] and d1 <= OWN_FACE:
+            elif seen and STRIP[0] <= d2 <= STRIP[1] and d1 <= OWN_FACE:
                 moves[(r2, k2)] = (d2, ax2, in2)
             else:  # a sparse floor: the other face's own foot and top show it
-                f1 = _far_face(floor_and_ceiling, ax1, c1, lo, hi, in1)
-                f2 = _far_face(floor_and_ceiling, ax2, c2, lo, hi, in2)
+                f1, f2 = _far_face(counts1), _far_face(counts2)
                 if f1 is not None and f2 is None:
                     moves[(r1, k1)] = (f1, ax1, in1)
                 elif f2 is not None and f1 is None:
