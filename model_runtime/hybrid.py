@@ -15,23 +15,33 @@ the geometric walls it missed that the points show (confidence at least CLEAR, n
 along a wall of its own), and carries the geometric method's doors and windows where
 they fit its walls, each on one parallel to the wall it was found in (the network
 places few openings yet). Otherwise the geometric scene stands: where both explain
-the points equally, the one read from the points is the exact one.
+the points equally, the one read from the points is the exact one — but a geometric
+wall the points barely show (confidence at most WEAK: a sparse far wall, a partition
+read on its far face) is moved onto the network's wall of the same room side where
+that one is clearly better supported (by BETTER), its corners kept joined.
 numpy only.
 """
 
 from __future__ import annotations
 
+import math
 from dataclasses import replace
+
+import numpy as np
 
 from . import geometry
 from .geometric.openings import without_overlaps
-from .language import Door, Scene
-from .refine import confidence
+from .language import Door, Scene, Wall, validate
+from .refine import CONFIDENCE_KEY, confidence, follow_wall
 
 DOUBT = 0.25
 MARGIN = 0.20
 SAME_SURFACE = 0.1  # m: walls this close along one line stand on one surface
 CLEAR = 0.3  # a geometric wall this well supported (a third of it covered, tightly) is added where the network has none
+WEAK = 0.5  # a geometric wall supported this little may be moved onto the network's reading of its surface…
+BETTER = 0.15  # …where that one's confidence is higher by this, and at least CLEAR
+SAME_LINE = math.radians(3.0), 0.04  # parallel within this, and this close (m) across: one line
+MOVE = 1.0  # m: the farthest a geometric wall is moved across
 
 
 def support(scene: Scene) -> float:
@@ -75,10 +85,109 @@ def choose(network: Scene, geometric: Scene) -> tuple[Scene, dict]:
     s_net, s_geo = support(network), support(geometric)
     take_network = not geometric.walls or s_net > s_geo + MARGIN * max(abs(s_net), abs(s_geo), 1e-9)
     take_geometric = not take_network
-    chosen = geometric if take_geometric else _with_openings_of(_with_walls_it_missed(network, geometric), geometric)
+    moved = 0
+    if take_geometric:
+        chosen, moved = _weak_walls_onto_network(geometric, network)
+    else:
+        chosen = _with_openings_of(_with_walls_it_missed(network, geometric), geometric)
     return chosen, {
-        "chosen": "geometric" if take_geometric else "network",
+        "chosen": "geometric" if take_geometric else "network", "walls_from_network": moved,
         "support": {"network": round(s_net, 3), "geometric": round(s_geo, 3)}}
+
+
+def _weak_walls_onto_network(geometric: Scene, network: Scene) -> tuple[Scene, int]:
+    """(the geometric scene with each weak wall moved onto the network's better-supported
+    reading of the same surface, how many moved). The network's wall must face the same
+    room (a partition's other face belongs to the room beyond), lie along at least half
+    the geometric one within MOVE across it, and stand on a line no other geometric wall
+    already takes. The moved wall's corners move with it, along its neighbours' lines,
+    and its openings keep their place along it; if the result does not validate, the
+    geometric scene stands as it was."""
+    side_geo = geometry.interior_sides(geometric.walls, geometry.find_rooms(geometric.walls))
+    side_net = geometry.interior_sides(network.walls, geometry.find_rooms(network.walls))
+    walls = list(geometric.walls)
+    openings = list(geometric.openings)
+    moved = 0
+    for i, weak in enumerate(geometric.walls):
+        if (confidence(weak) or 0.0) > WEAK or not side_geo.get(weak.id):
+            continue
+        target = _better_reading(weak, side_geo[weak.id], network, side_net, geometric.walls)
+        if target is None:
+            continue
+        old = walls[i]
+        walls = _moved_onto(walls, i, target)
+        openings = [follow_wall(o, old, walls[i]) if old.id in o.wall_ids else o for o in openings]
+        moved += 1
+    if not moved:
+        return geometric, 0
+    result = Scene(walls=walls, doors=[o for o in openings if isinstance(o, Door)],
+                   windows=[o for o in openings if not isinstance(o, Door)], bboxes=list(geometric.bboxes))
+    return (result, moved) if not validate(result) else (geometric, 0)
+
+
+def _better_reading(weak: Wall, side: int, network: Scene, side_net: dict[int, int], taken: list[Wall]) -> Wall | None:
+    """The network's wall that reads `weak`'s surface better (the best supported of them), or None."""
+    floor = max(CLEAR, (confidence(weak) or 0.0) + BETTER)
+    length = geometry.wall_vector(weak)[1]
+    u = geometry.wall_vector(weak)[0]
+    best = None
+    for wall in network.walls:
+        c = confidence(wall) or 0.0
+        if c < floor or not side_net.get(wall.id) or not geometry.are_parallel(weak, wall, SAME_LINE[0]):
+            continue
+        (s0, d0), (s1, d1) = geometry.offset_on_wall(wall.a, weak), geometry.offset_on_wall(wall.b, weak)
+        lo, hi = sorted((s0, s1))
+        if not SAME_LINE[1] < abs(d0 + d1) / 2 <= MOVE or min(hi, length) - max(lo, 0.0) < 0.5 * length:
+            continue
+        facing = side_net[wall.id] * (1 if geometry.wall_vector(wall)[0] @ u > 0 else -1)
+        if facing != side or any(_on_line(other, wall) for other in taken if other.id != weak.id):
+            continue
+        if best is None or c > confidence(best):
+            best = wall
+    return best
+
+
+def _on_line(wall: Wall, line: Wall) -> bool:
+    """Whether `wall` stands on `line`'s line along a good share (30 %) of its length."""
+    return (geometry.are_parallel(wall, line, SAME_LINE[0])
+            and max(abs(geometry.offset_on_wall(wall.a, line)[1]), abs(geometry.offset_on_wall(wall.b, line)[1])) < SAME_LINE[1]
+            and _overlap(wall, [line]) > 0.3 * geometry.wall_vector(wall)[1])
+
+
+def _moved_onto(walls: list[Wall], i: int, line: Wall) -> list[Wall]:
+    """`walls` with wall i moved onto `line`'s line (its confidence taken too), each end to
+    where that line crosses the neighbour meeting it there (or straight across, where
+    none does or it is parallel); the neighbours' ends follow."""
+    wall = walls[i]
+    p, v = np.array(line.a[:2], float), geometry.wall_vector(line)[0]
+    ends = []
+    for end in (wall.a, wall.b):
+        corner = p + (np.array(end[:2]) - p) @ v * v
+        for j, other in enumerate(walls):
+            if j != i and min(math.dist(other.a[:2], end[:2]), math.dist(other.b[:2], end[:2])) < geometry.CORNER_TOL:
+                crossing = _crossing(p, v, np.array(other.a[:2], float), geometry.wall_vector(other)[0])
+                corner = crossing if crossing is not None else corner
+        ends.append((float(corner[0]), float(corner[1])))
+    out = []
+    for j, other in enumerate(walls):
+        a, b = other.a, other.b
+        for end, new in zip((wall.a, wall.b), ends):
+            a = (*new, a[2]) if math.dist(a[:2], end[:2]) < geometry.CORNER_TOL else a
+            b = (*new, b[2]) if math.dist(b[:2], end[:2]) < geometry.CORNER_TOL else b
+        out.append(replace(other, a=a, b=b))
+    extra = dict(wall.extra)
+    extra[CONFIDENCE_KEY] = line.extra[CONFIDENCE_KEY]
+    out[i] = replace(out[i], extra=extra)
+    return out
+
+
+def _crossing(p: np.ndarray, u: np.ndarray, q: np.ndarray, v: np.ndarray) -> np.ndarray | None:
+    """Where the lines p + t u and q + s v cross; None if they are (nearly) parallel."""
+    det = u[0] * -v[1] + v[0] * u[1]
+    if abs(det) < 1e-6:
+        return None
+    t = ((q - p)[0] * -v[1] + v[0] * (q - p)[1]) / det
+    return p + t * u
 
 
 def _with_walls_it_missed(network: Scene, geometric: Scene) -> Scene:

@@ -88,12 +88,12 @@ def refine_scene(scene: Scene, xyz: np.ndarray, options: RefineOptions | None = 
             openings.append(o)
             continue
         if not chosen(o):  # carried along by its refined wall; its own confidence still holds
-            openings.append(_follow_wall(o, scene.wall_by_id()[o.wall0_id], wall))
+            openings.append(follow_wall(o, scene.wall_by_id()[o.wall0_id], wall))
             continue
         behind = by_id.get(o.wall1_id) if isinstance(o, Door) else None
         fit = _fit_near(grid, o, wall, behind, _density(wall, sup_by_id[wall.id]), holes)
         if fit.edges_found < 2:
-            fit_o = _follow_wall(o, scene.wall_by_id()[o.wall0_id], wall)  # moved with its wall, shape kept
+            fit_o = follow_wall(o, scene.wall_by_id()[o.wall0_id], wall)  # moved with its wall, shape kept
             openings.append(with_confidence(fit_o, 0.25 * fit.edges_found * fit.emptiness))
             report.kept.append(f"{type(o).__name__.lower()} {o.id}: its hole was not found in the points")
             continue
@@ -191,7 +191,7 @@ def _moved(old: Wall | None, new: Wall) -> bool:
     return old is not None and (old.a != new.a or old.b != new.b)
 
 
-def _follow_wall(opening, old: Wall, new: Wall):
+def follow_wall(opening, old: Wall, new: Wall):
     """An opening carried along when its wall moved: same place along the wall, on its new line."""
     a0, u0, n0 = wall_axes(old)
     a1, u1, n1 = wall_axes(new)

@@ -242,6 +242,35 @@ def test_hybrid_adds_the_walls_the_network_missed_that_the_points_show():
     assert [(o.wall0_id, o.position) for o in chosen.windows] == [(3, (0.0, 1.5, 1.4))]  # on the wall it was found in
 
 
+def test_hybrid_moves_a_weak_geometric_wall_onto_the_networks_better_reading_of_it():
+    from model_runtime.language import Window
+
+    # The geometric room's north wall is barely seen and read 0.3 m short of the real one,
+    # which the network found and the points support; its other walls are better.
+    def room(north_y, confs):
+        corners = [(0, 0), (4, 0), (4, north_y), (0, north_y)]
+        return [_wall(i, corners[i], corners[(i + 1) % 4], c) for i, c in enumerate(confs)]
+
+    geometric = Scene(walls=room(3.0, (0.9, 0.9, 0.2, 0.9)), windows=[Window(2000, 2, -1, (2.0, 3.0, 1.4), 1.0, 1.0)])
+    network = Scene(walls=room(3.3, (0.5, 0.5, 0.8, 0.5)))
+    chosen, info = choose(network, geometric)
+    assert info["chosen"] == "geometric" and info["walls_from_network"] == 1
+    assert [(w.a[:2], w.b[:2]) for w in chosen.walls] == [((0, 0), (4, 0)), ((4, 0), (4, 3.3)), ((4, 3.3), (0, 3.3)), ((0, 3.3), (0, 0))]
+    assert chosen.walls[2].extra["confidence"] == "0.80"
+    assert chosen.windows[0].position == pytest.approx((2.0, 3.3, 1.4))  # it moved with its wall
+    assert not language.validate(chosen)
+
+    # Not onto the face of a room beyond (the network's wall has its room to the north),
+    # nor onto a line another geometric wall already stands on, nor for a well-seen wall.
+    beyond = Scene(walls=[_wall(0, (0, 3.3), (4, 3.3), 0.8), _wall(1, (4, 3.3), (4, 6), 0.3),
+                          _wall(2, (4, 6), (0, 6), 0.3), _wall(3, (0, 6), (0, 3.3), 0.3)])
+    assert choose(beyond, geometric)[1]["walls_from_network"] == 0
+    taken = Scene(walls=[*geometric.walls, _wall(4, (0, 3.32), (4, 3.32), 0.9)], windows=geometric.windows)
+    assert choose(network, taken)[1]["walls_from_network"] == 0
+    seen = Scene(walls=room(3.0, (0.9, 0.9, 0.7, 0.9)))
+    assert choose(network, seen)[1]["walls_from_network"] == 0
+
+
 def test_a_rooms_boundary_loses_its_few_centimetre_steps():
     from model_runtime.geometric.rooms import _without_steps
     # A 4 × 3 room whose south side steps 5 cm out at a window reveal, and whose east side
