@@ -33,6 +33,7 @@ from . import geometry
 from .geometric.openings import without_overlaps
 from .language import Door, Scene, Wall, validate
 from .refine import CONFIDENCE_KEY, confidence, follow_wall
+from .refine.fitting import line_crossing
 
 DOUBT = 0.25
 MARGIN = 0.20
@@ -157,7 +158,7 @@ def _on_line(wall: Wall, line: Wall) -> bool:
 def _moved_onto(walls: list[Wall], i: int, line: Wall) -> list[Wall]:
     """`walls` with wall i moved onto `line`'s line (its confidence taken too), each end to
     where that line crosses the neighbour meeting it there (or straight across, where
-    none does or it is parallel); the neighbours' ends follow."""
+    none does or it is within 10° of parallel); the neighbours' ends follow."""
     wall = walls[i]
     p, v = np.array(line.a[:2], float), geometry.wall_vector(line)[0]
     ends = []
@@ -165,7 +166,7 @@ def _moved_onto(walls: list[Wall], i: int, line: Wall) -> list[Wall]:
         corner = p + (np.array(end[:2]) - p) @ v * v
         for j, other in enumerate(walls):
             if j != i and min(math.dist(other.a[:2], end[:2]), math.dist(other.b[:2], end[:2])) < geometry.CORNER_TOL:
-                crossing = _crossing(p, v, np.array(other.a[:2], float), geometry.wall_vector(other)[0])
+                crossing = line_crossing(p, v, np.array(other.a[:2], float), geometry.wall_vector(other)[0])
                 corner = crossing if crossing is not None else corner
         ends.append((float(corner[0]), float(corner[1])))
     out = []
@@ -179,15 +180,6 @@ def _moved_onto(walls: list[Wall], i: int, line: Wall) -> list[Wall]:
     extra[CONFIDENCE_KEY] = line.extra[CONFIDENCE_KEY]
     out[i] = replace(out[i], extra=extra)
     return out
-
-
-def _crossing(p: np.ndarray, u: np.ndarray, q: np.ndarray, v: np.ndarray) -> np.ndarray | None:
-    """Where the lines p + t u and q + s v cross; None if they are (nearly) parallel."""
-    det = u[0] * -v[1] + v[0] * u[1]
-    if abs(det) < 1e-6:
-        return None
-    t = ((q - p)[0] * -v[1] + v[0] * (q - p)[1]) / det
-    return p + t * u
 
 
 def _with_walls_it_missed(network: Scene, geometric: Scene) -> Scene:
