@@ -34,38 +34,51 @@ def within_extent(xyz: np.ndarray) -> np.ndarray:
     return xyz if inside.all() else xyz[inside]
 
 
+def thinned(xyz: np.ndarray, max_points: int) -> np.ndarray:
+    """At most `max_points` of the points, evenly: a fixed draw (the same points every
+    run), in their order."""
+    if len(xyz) <= max_points:
+        return xyz
+    return xyz[np.sort(np.random.default_rng(0).choice(len(xyz), max_points, replace=False))]
+
+
 class PointGrid:
     """The points inside the scan's extent (`within_extent`), bucketed by floor-plan cell;
     with `max_points`, a denser scan thinned to that many first (the same points every
-    run: a fixed draw)."""
+    run: a fixed draw). `xyz` holds them in cell order (row by row, each cell's points
+    in their original order), so that the points of a run of cells are one slice."""
 
     def __init__(self, xyz: np.ndarray, cell: float = CELL, max_points: int | None = None):
-        self.xyz = within_extent(xyz)  # before thinning: far outliers would take a share of the thinned points
-        if max_points is not None and len(self.xyz) > max_points:
-            self.xyz = self.xyz[np.sort(np.random.default_rng(0).choice(len(self.xyz), max_points, replace=False))]
+        xyz = within_extent(xyz)  # before thinning: far outliers would take a share of the thinned points
+        if max_points is not None:
+            xyz = thinned(xyz, max_points)
         self.cell = cell
-        if len(self.xyz) == 0:
-            self.origin, self.shape = np.zeros(2), (1, 1)
-            self.order, self.starts = np.zeros(0, np.int64), np.zeros(2, np.int64)
+        if len(xyz) == 0:
+            self.xyz, self.origin, self.shape = xyz, np.zeros(2), (1, 1)
+            self.starts = np.zeros(2, np.int64)
             return
-        self.origin = self.xyz[:, :2].min(0)
-        ij = np.floor((self.xyz[:, :2] - self.origin) / cell).astype(np.int64)
-        self.shape = (int(ij[:, 0].max()) + 1, int(ij[:, 1].max()) + 1)
-        key = ij[:, 0] * self.shape[1] + ij[:, 1]
-        self.order = np.argsort(key, kind="stable")
-        counts = np.bincount(key, minlength=self.shape[0] * self.shape[1])
-        self.starts = np.r_[0, np.cumsum(counts)]  # cell k's points: order[starts[k]:starts[k + 1]]
+        x, y = xyz[:, 0], xyz[:, 1]  # a column at a time: numpy is several times slower on the (n, 2) slice
+        self.origin = np.array([x.min(), y.min()])
+        i = ((x - self.origin[0]) * (1.0 / cell)).astype(np.int64)  # ≥ 0: truncation is the floor
+        j = ((y - self.origin[1]) * (1.0 / cell)).astype(np.int64)
+        self.shape = (int(i.max()) + 1, int(j.max()) + 1)
+        key = i * self.shape[1] + j
+        cells = self.shape[0] * self.shape[1]
+        if cells <= np.iinfo(np.uint16).max:  # numpy sorts 16-bit keys by radix: ten times faster, as stable
+            key = key.astype(np.uint16)
+        self.xyz = xyz[np.argsort(key, kind="stable")]
+        self.starts = np.r_[0, np.cumsum(np.bincount(key, minlength=cells))]  # cell k: xyz[starts[k]:starts[k + 1]]
 
-    def near_segment(self, a, b, reach: float) -> np.ndarray:
-        """Indices of the points whose cells lie within `reach` of the segment a–b's bounding box."""
-        if len(self.order) == 0:
-            return np.zeros(0, np.int64)
+    def points_near(self, a, b, reach: float) -> np.ndarray:
+        """The points whose cells lie within `reach` of the segment a–b's bounding box."""
+        if len(self.xyz) == 0:
+            return self.xyz
         lo = (np.minimum(a[:2], b[:2]) - reach - self.origin) / self.cell
         hi = (np.maximum(a[:2], b[:2]) + reach - self.origin) / self.cell
         i0, j0 = max(0, math.floor(lo[0])), max(0, math.floor(lo[1]))
         i1, j1 = min(self.shape[0] - 1, math.floor(hi[0])), min(self.shape[1] - 1, math.floor(hi[1]))
         if i1 < i0 or j1 < j0:
-            return np.zeros(0, np.int64)
-        parts = [self.order[self.starts[i * self.shape[1] + j0]: self.starts[i * self.shape[1] + j1 + 1]]
-                 for i in range(i0, i1 + 1)]  # one row of cells is one contiguous run of the sort
-        return np.concatenate(parts) if parts else np.zeros(0, np.int64)
+            return self.xyz[:0]
+        rows = [self.xyz[self.starts[i * self.shape[1] + j0]: self.starts[i * self.shape[1] + j1 + 1]]
+                for i in range(i0, i1 + 1)]  # one row of cells is one slice
+        return rows[0] if len(rows) == 1 else np.concatenate(rows)

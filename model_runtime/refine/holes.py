@@ -80,7 +80,7 @@ def face_points(grid: PointGrid, wall: Wall) -> Face:
     height, and across it (d: towards the room, the wall's left); and the wall's length."""
     a, b = np.array(wall.a[:2]), np.array(wall.b[:2])
     u, length = geometry.wall_vector(wall)
-    xyz = grid.xyz[grid.near_segment(a, b, FRONT[1] + 0.05)]
+    xyz = grid.points_near(a, b, FRONT[1] + 0.05)
     rel = xyz[:, :2] - a
     s, d = rel @ u, rel @ np.array([-u[1], u[0]])
     keep = (s > 0) & (s < length)

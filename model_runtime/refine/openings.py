@@ -84,7 +84,7 @@ def fit_opening(grid: PointGrid, opening: Opening, wall: Wall, behind: Wall | No
     a, u, n = wall_axes(wall)
     centre = np.array(opening.position[:2], float)
     reach = opening.width / 2 + SEARCH
-    xyz = grid.xyz[grid.near_segment(centre - u * reach, centre + u * reach, 0.4)]
+    xyz = grid.points_near(centre - u * reach, centre + u * reach, 0.4)
     rel = xyz[:, :2] - a
     s, d, z = rel @ u, rel @ n, xyz[:, 2]
     far = float((np.array(behind.a[:2]) - a) @ n) if behind is not None else 0.0  # the second face, either side

@@ -91,8 +91,7 @@ def fit_wall(grid: PointGrid, wall: Wall, *, band: float, min_points: int, axis:
             u = np.array([math.cos(snapped), math.sin(snapped)])
             n = np.array([-u[1], u[0]])
             a = (a + b) / 2 - u * length / 2
-    idx = grid.near_segment(a, a + u * length, band + 0.05)
-    xyz = grid.xyz[idx]
+    xyz = grid.points_near(a, a + u * length, band + 0.05)
     rel = xyz[:, :2] - a
     s, d, z = rel @ u, rel @ n, xyz[:, 2]
     base = min(wall.a[2], wall.b[2])
@@ -186,8 +185,7 @@ def separate_partition_faces(grid: PointGrid, walls: list[Wall], supports: list[
         predicted = float((frames[j][0] - a) @ n)  # where j was predicted, across i's predicted line
         face = float((fi.point - a) @ n)
         side = 1.0 if predicted > 0 else -1.0
-        idx = grid.near_segment(a, a + u * length, PARTITION[1] + 0.1)
-        rel = grid.xyz[idx, :2] - a
+        rel = grid.points_near(a, a + u * length, PARTITION[1] + 0.1)[:, :2] - a
         s, d = rel @ u, rel @ n
         overlap = (s > 0) & (s < length)
         peaks = [p for p, _ in histogram_peaks(d[overlap], face - PARTITION[1], face + PARTITION[1], 0.01,
@@ -343,7 +341,7 @@ def _base_and_height(grid: PointGrid, wall: Wall, a: np.ndarray, b: np.ndarray, 
     if support.fit is None or length <= 0:
         return base, height
     u = (b - a) / length
-    xyz = grid.xyz[grid.near_segment(a, b, BESIDE)]
+    xyz = grid.points_near(a, b, BESIDE)
     rel = xyz[:, :2] - a
     s, d, z = rel @ u, rel @ np.array([-u[1], u[0]]), xyz[:, 2]
     beside = (np.abs(d) < BESIDE) & (s > 0) & (s < length)

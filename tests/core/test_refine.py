@@ -11,6 +11,7 @@ from model_runtime.language import Door, Scene, Wall, Window
 from model_runtime.metrics import score_scene
 from model_runtime.refine import RefineOptions, confidence, refine_scene
 from model_runtime.refine.fitting import empty_run, fit_line
+from model_runtime.refine.grid import PointGrid
 from model_runtime.synth import generate_scene
 
 
@@ -292,3 +293,19 @@ def test_the_holes_of_a_degenerate_wall_or_an_empty_scan_are_none(wall, points):
     if isinstance(points, str):
         points, _ = _box_room(np.random.default_rng(7))  # a closed room: its south wall has no hole
     assert wall_holes(PointGrid(points), wall) == []
+
+
+def test_the_point_grid_gives_every_point_of_the_cells_near_a_segment_and_no_other():
+    rng = np.random.default_rng(5)
+    xyz = np.c_[rng.uniform(-3, 9, (5000, 2)), rng.uniform(0, 2.5, 5000)]
+    grid = PointGrid(xyz)
+    a, b, reach = np.array([0.3, 1.1]), np.array([4.2, 1.4]), 0.4
+    near = grid.points_near(a, b, reach)
+    cell = np.floor((xyz[:, :2] - xyz[:, :2].min(0)) / grid.cell)
+    lo = np.floor((np.minimum(a, b) - reach - xyz[:, :2].min(0)) / grid.cell)
+    hi = np.floor((np.maximum(a, b) + reach - xyz[:, :2].min(0)) / grid.cell)
+    expected = xyz[((cell >= lo) & (cell <= hi)).all(1)]
+    assert len(near) == len(expected) and sorted(map(tuple, near)) == sorted(map(tuple, expected))
+    assert len(grid.points_near(np.array([50.0, 50.0]), np.array([60.0, 50.0]), 0.4)) == 0  # off the grid
+    empty = PointGrid(np.zeros((0, 3)))
+    assert empty.points_near(a, b, reach).shape == (0, 3)
