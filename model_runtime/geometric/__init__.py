@@ -1,7 +1,8 @@
 """The model-free reconstruction (`predict --method geometric`): walls, rooms and
 openings from the points alone.
 
-    points (z up, floor at 0, main walls along x and y: the canonical frame)
+    points (z up, floor at 0, main walls along x and y: the canonical frame; thinned to
+    STRUCTURE_POINTS for the rooms and walls, all of them for the openings)
       ──directions──▶ the two wall families (the axes, or one of them slanted)
       ──rooms──▶ in coordinates where both families are axis-aligned: wall faces, the
                 cells they cut the plan into, free space, rooms, each room's loop of
@@ -33,7 +34,7 @@ import numpy as np
 from ..language import Scene, Wall
 from ..refine import RefineOptions, confidence, refine_scene
 from ..refine.fitting import histogram_peaks, level_of
-from ..refine.grid import within_extent
+from ..refine.grid import thinned, within_extent
 from ..refine.walls import floor_and_ceiling_peaks
 from .corners import cut_corners
 from .directions import from_oblique, to_oblique, wall_normals
@@ -46,6 +47,8 @@ CEILING_SHARE = 0.3  # of the strongest level above CEILING_ABOVE, for the highe
 FREE_WALL_CONFIDENCE = 0.3  # a wall of no room is kept only if the points cover this much of it
 CORNER_BAND = 1.4  # m below the ceiling: the points a cut corner's diagonal is looked for in (a short diagonal
 # has few points in a sparse scan's top 0.7 m, and the vote for its line holds against the odd cabinet top)
+STRUCTURE_POINTS = 80_000  # a denser scan is thinned to this many (a fixed draw) for its rooms and walls: the
+# histograms and votes they are read from need no more (dev scans: the same figures); its openings take every point
 MEASURED_BAND = 0.14  # m: how far from a measured face line the refinement looks for its surface
 
 
@@ -66,6 +69,7 @@ def reconstruct(xyz: np.ndarray) -> tuple[Scene, GeometricReport]:
     if len(xyz) < 100:
         report.notes.append("too few points for a geometric reconstruction")
         return Scene(), report
+    full, xyz = xyz, thinned(xyz, STRUCTURE_POINTS)
     ceiling = ceiling_map(xyz)
     normals = wall_normals(xyz[(xyz[:, 2] > 1.0) & (xyz[:, 2] < ceiling - 0.06), :2])  # walls, not the ceiling
     oblique = np.c_[to_oblique(xyz[:, :2], normals), xyz[:, 2]]  # both wall families along the axes here
@@ -105,7 +109,7 @@ def reconstruct(xyz: np.ndarray) -> tuple[Scene, GeometricReport]:
         if not scene.walls:
             report.notes.append("no walls found in the points")
             return Scene(), report
-    scene = find_openings(scene, xyz)
+    scene = find_openings(scene, full)
     return scene, report
 
 

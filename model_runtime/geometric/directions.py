@@ -23,7 +23,9 @@ def _sharpness(xy: np.ndarray, angles: np.ndarray) -> np.ndarray:
     out = np.empty(len(angles))
     for k, a in enumerate(angles):
         v = xy @ np.array([math.cos(a), math.sin(a)])
-        counts = np.bincount(((v - v.min()) / BIN).astype(np.int64))
+        v -= v.min()  # in place: this runs some 400 times per scan
+        v /= BIN
+        counts = np.bincount(v.astype(np.int64))
         out[k] = float(counts @ counts)
     return out
 
