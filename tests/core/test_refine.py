@@ -309,3 +309,14 @@ def test_the_point_grid_gives_every_point_of_the_cells_near_a_segment_and_no_oth
     assert len(grid.points_near(np.array([50.0, 50.0]), np.array([60.0, 50.0]), 0.4)) == 0  # off the grid
     empty = PointGrid(np.zeros((0, 3)))
     assert empty.points_near(a, b, reach).shape == (0, 3)
+
+
+def test_thinning_is_a_fixed_even_draw_in_the_points_order():
+    from model_runtime.refine.grid import thinned
+
+    xyz = np.c_[np.arange(10_000.0), np.zeros(10_000), np.zeros(10_000)]
+    few = thinned(xyz, 2_500)
+    assert len(few) == 2_500 and (np.diff(few[:, 0]) > 0).all()  # a subset, in order
+    assert np.array_equal(few, thinned(xyz, 2_500))  # the same draw every run
+    assert abs(np.median(few[:, 0]) - 5_000) < 300  # spread over all of them
+    assert thinned(xyz, 10_000) is xyz  # nothing to thin
