@@ -27,7 +27,7 @@ numpy only: it runs in Blender.
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field, replace
+from dataclasses import dataclass, field
 
 import numpy as np
 
@@ -99,12 +99,9 @@ def reconstruct(xyz: np.ndarray) -> tuple[Scene, GeometricReport]:
     if not loops:
         report.notes.append("no closed room found in the points: walls only")
     scene = Scene(walls=walls)
-    scene, _ = refine_scene(scene, xyz, RefineOptions(band=MEASURED_BAND, measured=True))
-    if loops:  # walls of rooms stand on the room's floor and reach its ceiling
-        level = {w.id: (w.a[2], w.height) for w in walls}
-        scene = Scene(walls=[replace(w, a=(*w.a[:2], level[w.id][0]), b=(*w.b[:2], level[w.id][0]), height=level[w.id][1])
-                             for w in scene.walls])
-    else:  # walls on their own must stand on their points: noise makes lines too
+    # Walls of rooms keep their room's floor and ceiling (read over its whole area, surer than beside each wall).
+    scene, _ = refine_scene(scene, xyz, RefineOptions(band=MEASURED_BAND, measured=True, keep_levels=bool(loops)))
+    if not loops:  # walls on their own must stand on their points: noise makes lines too
         scene = Scene(walls=[w for w in scene.walls if (confidence(w) or 0.0) >= FREE_WALL_CONFIDENCE])
         if not scene.walls:
             report.notes.append("no walls found in the points")

@@ -44,6 +44,7 @@ class RefineOptions:
     min_points: int = 30  # fewer points near a wall than this: the wall keeps the model's values
     use_open3d: bool = False  # let open3d's RANSAC propose each wall's plane
     only: set[int] | None = None  # refine just these entity ids (walls and openings); the others stay
+    keep_levels: bool = False  # the walls' base and height are known (the geometric method's rooms): keep them
     measured: bool = False  # the walls were measured from the points (the geometric method): search along
     # their own directions, not the main axes a few degrees away (a sheared plan's walls), and prefer thin surfaces
 
@@ -75,7 +76,7 @@ def refine_scene(scene: Scene, xyz: np.ndarray, options: RefineOptions | None = 
     separate_partition_faces(grid, scene.walls, supports, min_points=opts.min_points)
     consistent_directions(supports, axis)
     held = {i for i, w in enumerate(scene.walls) if not chosen(w)}
-    walls = refine_walls(grid, scene.walls, supports, held)
+    walls = refine_walls(grid, scene.walls, supports, held, keep_levels=opts.keep_levels)
     walls = [_trusted(old, new, sup, chosen(old), report) for old, new, sup in zip(scene.walls, walls, supports)]
     by_id = {w.id: w for w in walls}
     sup_by_id = {w.id: s for w, s in zip(walls, supports)}

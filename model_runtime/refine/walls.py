@@ -268,7 +268,8 @@ def consistent_directions(supports: list[WallSupport], axis: float) -> None:
             support.fit = replace(refit, inliers=np.arange(len(support.xy)))
 
 
-def refine_walls(grid: PointGrid, walls: list[Wall], supports: list[WallSupport], held: set[int] = frozenset()) -> list[Wall]:
+def refine_walls(grid: PointGrid, walls: list[Wall], supports: list[WallSupport], held: set[int] = frozenset(),
+                 keep_levels: bool = False) -> list[Wall]:
     """New corners: where a wall's fitted line crosses the fitted line of the wall it met
     in the prediction, or at its last points for a free end; base and top from the floor
     and ceiling near it. Walls in `held` (indices: not being refined) are returned as
@@ -309,7 +310,7 @@ def refine_walls(grid: PointGrid, walls: list[Wall], supports: list[WallSupport]
             out.append(w if (a == ends[2 * i]).all() and (b == ends[2 * i + 1]).all() else
                        replace(w, a=(float(a[0]), float(a[1]), w.a[2]), b=(float(b[0]), float(b[1]), w.b[2])))
             continue
-        base, height = _base_and_height(grid, w, a, b, sup)
+        base, height = (min(w.a[2], w.b[2]), w.height) if keep_levels else _base_and_height(grid, w, a, b, sup)
         out.append(replace(w, a=(float(a[0]), float(a[1]), base), b=(float(b[0]), float(b[1]), base), height=height))
     return out
 

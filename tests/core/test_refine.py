@@ -320,3 +320,16 @@ def test_thinning_is_a_fixed_even_draw_in_the_points_order():
     assert np.array_equal(few, thinned(xyz, 2_500))  # the same draw every run
     assert abs(np.median(few[:, 0]) - 5_000) < 300  # spread over all of them
     assert thinned(xyz, 10_000) is xyz  # nothing to thin
+
+
+def test_walls_whose_levels_are_known_keep_them_and_still_snap_to_their_surfaces():
+    rng = np.random.default_rng(1)
+    xyz, truth = _box_room(rng)
+    moved = [_shifted(w, 0.05, -0.04, 0.3) for w in truth]  # 2.8 m high where the points reach 2.5
+    read, _ = refine_scene(Scene(walls=moved), xyz)
+    kept, _ = refine_scene(Scene(walls=moved), xyz, RefineOptions(keep_levels=True))
+    for r, k, want in zip(read.walls, kept.walls, truth):
+        assert r.height == pytest.approx(2.5, abs=0.03)  # read from the points
+        assert k.height == pytest.approx(2.8) and k.a[2] == 0.0  # kept as given
+        assert k.a[:2] == pytest.approx(r.a[:2]) and k.b[:2] == pytest.approx(r.b[:2])  # the same lines and corners
+        assert k.a[:2] == pytest.approx(want.a[:2], abs=0.02)
