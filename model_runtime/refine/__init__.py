@@ -76,7 +76,7 @@ def refine_scene(scene: Scene, xyz: np.ndarray, options: RefineOptions | None = 
     separate_partition_faces(grid, scene.walls, supports, min_points=opts.min_points)
     consistent_directions(supports, axis)
     held = {i for i, w in enumerate(scene.walls) if not chosen(w)}
-    walls = refine_walls(grid, scene.walls, supports, held, keep_levels=opts.keep_levels)
+    walls = refine_walls(grid, scene.walls, supports, held, keep_levels=opts.keep_levels, weak_ends=not opts.measured)
     walls = [_trusted(old, new, sup, chosen(old), report) for old, new, sup in zip(scene.walls, walls, supports)]
     by_id = {w.id: w for w in walls}
     sup_by_id = {w.id: s for w, s in zip(walls, supports)}

@@ -26,6 +26,7 @@ BESIDE = 0.6  # m: floor and ceiling are read this far either side of a wall
 PARTITION = (0.06, 0.32)  # m: two parallel faces this far apart can be the two sides of one partition
 COLLAPSED = 0.03  # m: two walls fitted this close to each other were fitted to one face
 COVERAGE_CELL = 0.2  # m: cells of a wall's surface counted as seen or not
+WEAK_SUPPORT = 0.2  # a wall with fewer inliers per metre than this share of the scene's median is barely seen
 MAX_FIT_POINTS = 1500
 THIN = 0.01  # m: with prefer_thin, a surface's score is × exp(-½ (fit RMS / this)²)
 
@@ -269,11 +270,17 @@ def consistent_directions(supports: list[WallSupport], axis: float) -> None:
 
 
 def refine_walls(grid: PointGrid, walls: list[Wall], supports: list[WallSupport], held: set[int] = frozenset(),
-                 keep_levels: bool = False) -> list[Wall]:
+                 keep_levels: bool = False, weak_ends: bool = False) -> list[Wall]:
     """New corners: where a wall's fitted line crosses the fitted line of the wall it met
     in the prediction, or at its last points for a free end; base and top from the floor
-    and ceiling near it. Walls in `held` (indices: not being refined) are returned as
-    they are, except for an end they share with a fitted wall, which follows it."""
+    and ceiling near it (or, with `keep_levels`, as they are). Walls in `held` (indices:
+    not being refined) are returned as they are, except for an end they share with a
+    fitted wall, which follows it.
+
+    With `weak_ends` (a predicted layout), a wall the points barely show (`_barely_seen`)
+    fixes no corner: its line is the network's, often centimetres off, and would end its
+    well-seen neighbours there. They end at their own last points instead, and the weak
+    wall's ends move onto theirs (measured: network walls' F1@5cm +0.02 on the dev scans)."""
     ends = np.array([[w.a[:2], w.b[:2]] for w in walls], float).reshape(-1, 2)  # end 2i = a, 2i + 1 = b
     lines = []
     for w, sup in zip(walls, supports):
@@ -282,6 +289,7 @@ def refine_walls(grid: PointGrid, walls: list[Wall], supports: list[WallSupport]
         else:
             a, _, _, u, _ = _frame(w)
             lines.append((a, u))
+    weak = _barely_seen(supports, ends) if weak_ends else np.zeros(len(walls), bool)
     new_ends = ends.copy()
     for e in range(len(ends)):
         i = e // 2
@@ -295,6 +303,8 @@ def refine_walls(grid: PointGrid, walls: list[Wall], supports: list[WallSupport]
         for other in np.argsort(distance):  # the nearest end of another, non-parallel wall
             if distance[other] > CORNER_REACH:
                 break
+            if weak[other // 2] and not weak[i]:
+                continue
             q, v = lines[other // 2]
             corner = line_crossing(p, u, q, v)
             if corner is not None and np.linalg.norm(corner - foot) < 2 * CORNER_REACH:
@@ -303,6 +313,12 @@ def refine_walls(grid: PointGrid, walls: list[Wall], supports: list[WallSupport]
         if corner is None:
             corner = _free_end(foot, supports[i], p, u, is_start=(e % 2 == 0), other_end=ends[e ^ 1])
         new_ends[e] = corner
+    for e in np.flatnonzero(np.repeat(weak, 2)):  # a weak wall's ends onto its well-seen neighbours' new ends
+        distance = np.linalg.norm(ends - ends[e], axis=1)
+        distance[[e - e % 2, e - e % 2 + 1]] = np.inf
+        other = int(np.argmin(distance))
+        if e // 2 not in held and distance[other] <= CORNER_REACH and not weak[other // 2]:
+            new_ends[e] = new_ends[other]
     out = []
     for i, (w, sup) in enumerate(zip(walls, supports)):
         a, b = new_ends[2 * i], new_ends[2 * i + 1]
@@ -313,6 +329,15 @@ def refine_walls(grid: PointGrid, walls: list[Wall], supports: list[WallSupport]
         base, height = (min(w.a[2], w.b[2]), w.height) if keep_levels else _base_and_height(grid, w, a, b, sup)
         out.append(replace(w, a=(float(a[0]), float(a[1]), base), b=(float(b[0]), float(b[1]), base), height=height))
     return out
+
+
+def _barely_seen(supports: list[WallSupport], ends: np.ndarray) -> np.ndarray:
+    """Per wall: whether the points barely show it — unfitted, or with fewer inliers per
+    metre than WEAK_SUPPORT of the scene's median wall."""
+    lengths = np.maximum(np.linalg.norm(ends[1::2] - ends[0::2], axis=1), 0.1)
+    per_metre = np.array([len(s.xy) if s.fit is not None else 0.0 for s in supports]) / lengths
+    seen = per_metre[per_metre > 0]
+    return per_metre < WEAK_SUPPORT * float(np.median(seen)) if len(seen) else np.zeros(len(supports), bool)
 
 
 def _meets_fitted(e: int, ends: np.ndarray, supports: list[WallSupport], held) -> bool:

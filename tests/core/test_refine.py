@@ -333,3 +333,19 @@ def test_walls_whose_levels_are_known_keep_them_and_still_snap_to_their_surfaces
         assert k.height == pytest.approx(2.8) and k.a[2] == 0.0  # kept as given
         assert k.a[:2] == pytest.approx(r.a[:2]) and k.b[:2] == pytest.approx(r.b[:2])  # the same lines and corners
         assert k.a[:2] == pytest.approx(want.a[:2], abs=0.02)
+
+
+def test_a_barely_seen_wall_fixes_no_corner_of_its_well_seen_neighbours():
+    # The east wall (x = 4) was hardly scanned, and predicted 10 cm east of it: its
+    # neighbours end at their own last points, not where its line would cut them, and
+    # it ends where they do.
+    rng = np.random.default_rng(2)
+    xyz, truth = _box_room(rng)
+    east = (np.abs(xyz[:, 0] - 4.0) < 0.02) & (xyz[:, 2] > 0.05) & (xyz[:, 2] < 2.45)
+    xyz = xyz[~east | (rng.random(len(xyz)) < 0.002)]
+    predicted = [truth[0], _shifted(truth[1], 0.1, 0.0), truth[2], truth[3]]
+    predicted = [replace(predicted[0], b=(4.1, 0.0, 0.0)), predicted[1], replace(predicted[2], a=(4.1, 3.0, 0.0)), predicted[3]]
+    refined, _ = refine_scene(Scene(walls=predicted), xyz)
+    south, east_wall, north = refined.walls[0], refined.walls[1], refined.walls[2]
+    assert south.b[0] == pytest.approx(4.0, abs=0.03) and north.a[0] == pytest.approx(4.0, abs=0.03)
+    assert east_wall.a[:2] == pytest.approx(south.b[:2]) and east_wall.b[:2] == pytest.approx(north.a[:2])
