@@ -290,6 +290,7 @@ def refine_walls(grid: PointGrid, walls: list[Wall], supports: list[WallSupport]
             a, _, _, u, _ = _frame(w)
             lines.append((a, u))
     weak = _barely_seen(supports, ends) if weak_ends else np.zeros(len(walls), bool)
+    weak[sorted(held)] = False  # a held wall's line stands: it is not being refined (Refine selected's neighbours)
     new_ends = ends.copy()
     for e in range(len(ends)):
         i = e // 2
