@@ -120,12 +120,18 @@ def offset_on_wall(point, wall: Wall) -> tuple[float, float]:
     return float(p @ u), float(u[0] * p[1] - u[1] * p[0])
 
 
-def _offset_and_length(point, wall: Wall) -> tuple[float, float, float]:
-    """`offset_on_wall` and the wall's length in plain floats: this runs for every
-    opening-wall pair, where numpy's per-call cost on 2-vectors would dominate."""
+def plain_direction(wall: Wall) -> tuple[float, float, float]:
+    """(ux, uy, length): `wall_vector` in plain floats, for loops over every pair of walls
+    or openings, where numpy's per-call cost on 2-vectors would dominate."""
     dx, dy = wall.b[0] - wall.a[0], wall.b[1] - wall.a[1]
     length = math.hypot(dx, dy)
-    ux, uy = (dx / length, dy / length) if length > 0 else (1.0, 0.0)
+    return (dx / length, dy / length, length) if length > 0 else (1.0, 0.0, 0.0)
+
+
+def _offset_and_length(point, wall: Wall) -> tuple[float, float, float]:
+    """`offset_on_wall` and the wall's length in plain floats (`plain_direction`): this runs
+    for every opening-wall pair."""
+    ux, uy, length = plain_direction(wall)
     px, py = point[0] - wall.a[0], point[1] - wall.a[1]
     return px * ux + py * uy, ux * py - uy * px, length
 

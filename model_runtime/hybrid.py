@@ -129,8 +129,7 @@ def _weak_walls_onto_network(geometric: Scene, network: Scene) -> tuple[Scene, i
 def _better_reading(weak: Wall, side: int, network: Scene, side_net: dict[int, int], taken: list[Wall]) -> Wall | None:
     """The network's wall that reads `weak`'s surface better (the best supported of them), or None."""
     floor = max(CLEAR, (confidence(weak) or 0.0) + BETTER)
-    length = geometry.wall_vector(weak)[1]
-    u = geometry.wall_vector(weak)[0]
+    u, length = geometry.wall_vector(weak)
     best = None
     for wall in network.walls:
         c = confidence(wall) or 0.0

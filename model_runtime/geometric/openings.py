@@ -100,14 +100,14 @@ def _as_sized(o, wall: Wall, behind: Wall | None):
 def _faces_behind(wall: Wall, walls: list[Wall]) -> list[float]:
     """The offsets (negative: behind the face) of the other faces of the partition this
     wall is a face of: parallel walls within PARTITION_DEPTH behind it, overlapping it.
-    In plain floats (`geometry._offset_and_length`'s way): this runs for every pair of walls."""
-    ux, uy, length = _direction(wall)
+    In plain floats (`geometry.plain_direction`): this runs for every pair of walls."""
+    ux, uy, length = geometry.plain_direction(wall)
     parallel = math.sin(geometry.PARALLEL_TOL)
     found = []
     for other in walls:
         if other is wall:
             continue
-        vx, vy, _ = _direction(other)
+        vx, vy, _ = geometry.plain_direction(other)
         if abs(ux * vy - uy * vx) > parallel:
             continue
         (sa, da), (sb, db) = ((px * ux + py * uy, ux * py - uy * px) for px, py in
@@ -115,13 +115,6 @@ def _faces_behind(wall: Wall, walls: list[Wall]) -> list[float]:
         if -PARTITION_DEPTH < (da + db) / 2 < -REVEAL_DEPTH[0] and min(sa, sb) < length and max(sa, sb) > 0:
             found.append((da + db) / 2)
     return found
-
-
-def _direction(wall: Wall) -> tuple[float, float, float]:
-    """(ux, uy, length), as `geometry.wall_vector` gives them."""
-    dx, dy = wall.b[0] - wall.a[0], wall.b[1] - wall.a[1]
-    length = math.hypot(dx, dy)
-    return (dx / length, dy / length, length) if length > 0 else (1.0, 0.0, 0.0)
 
 
 def _closed_at(face, offset: float, box) -> bool:

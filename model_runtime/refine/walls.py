@@ -318,7 +318,7 @@ def refine_walls(grid: PointGrid, walls: list[Wall], supports: list[WallSupport]
         distance = np.linalg.norm(ends - ends[e], axis=1)
         distance[[e - e % 2, e - e % 2 + 1]] = np.inf
         other = int(np.argmin(distance))
-        if e // 2 not in held and distance[other] <= CORNER_REACH and not weak[other // 2]:
+        if distance[other] <= CORNER_REACH and not weak[other // 2]:
             new_ends[e] = new_ends[other]
     out = []
     for i, (w, sup) in enumerate(zip(walls, supports)):
