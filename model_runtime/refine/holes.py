@@ -39,6 +39,7 @@ SHADOW = 0.5  # a hole whose cells are this often covered by points in front of 
 FRONT = (0.05, 1.2)  # m in front of the face (into the room) that can hide it
 REVEAL_MIN = 8  # points
 REVEAL_BIN = 0.05  # m: resolution along the wall of the points behind its face
+REVEAL_QUANTILE = 0.03  # a reveal's extent: its points' quantiles, clear of a stray few
 OPEN_SHARE = 0.3  # a window's face holds at most this share of the density beside it
 STRAIGHT_AT = (0.15, 0.5, 0.85)  # of a hole's height (and width): where its edges are read
 STRAIGHT_BAND = 0.04  # m: the points this close to each reading's line take part
@@ -172,11 +173,13 @@ def reveal_windows(face: Face, wall: Wall) -> list[Box]:
     on = np.abs(d) < FACE_BAND
     found = []
     for k0, k1 in _runs(_closed(filled, 2)):
-        s0, s1 = k0 * REVEAL_BIN, k1 * REVEAL_BIN
-        mine = behind & (s >= s0) & (s < s1)
+        mine = behind & (s >= k0 * REVEAL_BIN) & (s < k1 * REVEAL_BIN)
         if np.count_nonzero(mine) < REVEAL_MIN:
             continue
-        z0, z1 = (float(v) for v in np.quantile(z[mine], [0.03, 0.97]))
+        # The cluster's own extent, not its bins': a jamb stands at the hole's edge, and
+        # a box a bin too wide takes the face's dense rim beside it for points inside.
+        s0, s1 = (float(v) for v in np.quantile(s[mine], [REVEAL_QUANTILE, 1 - REVEAL_QUANTILE]))
+        z0, z1 = (float(v) for v in np.quantile(z[mine], [REVEAL_QUANTILE, 1 - REVEAL_QUANTILE]))
         if not (WINDOW_WIDTH[0] <= s1 - s0 <= WINDOW_WIDTH[1] and z1 - z0 >= WINDOW_MIN_HEIGHT and z0 >= base + 0.2):
             continue
         inside, around = densities(s[on], z[on], (s0, s1, z0, z1))

@@ -359,6 +359,26 @@ def test_a_window_in_a_sparsely_scanned_wall_is_found_from_its_reveal():
     assert reveal_windows(face_points(PointGrid(np.r_[xyz, other]), wall), wall) == []
 
 
+def test_a_reveal_window_is_as_wide_as_its_reveal_not_its_bins():
+    """A few stray points behind the face beside a jamb (noise, a curtain) join the
+    reveal's 5 cm bins: the window is still read from the reveal's own extent, so the
+    face's dense rim along the jambs does not count as points inside the hole."""
+    from model_runtime.refine.holes import face_points, reveal_windows
+    from model_runtime.refine.grid import PointGrid
+    rng = np.random.default_rng(6)
+    x0, x1, z0, z1 = 1.52, 2.03, 1.2, 1.7
+    pts = rng.uniform([0, -0.01, 0], [4, 0.01, 2.6], (1500, 3))
+    pts = pts[~((pts[:, 0] > x0) & (pts[:, 0] < x1) & (pts[:, 2] > z0) & (pts[:, 2] < z1))]
+    rim = np.r_[np.c_[rng.uniform(x0 - 0.012, x0, 60), np.zeros(60), rng.uniform(z0, z1, 60)],
+                np.c_[rng.uniform(x1, x1 + 0.012, 60), np.zeros(60), rng.uniform(z0, z1, 60)]]
+    strays = np.c_[[1.41, 1.43, 1.44], [-0.1, -0.12, -0.08], [1.3, 1.45, 1.6]]
+    xyz = np.r_[pts, rim, strays, _window_reveal(rng, x0, x1, z0, z1, step=0.02)]
+    wall = Wall(0, (0.0, 0.0, 0.0), (4.0, 0.0, 0.0), 2.6)
+    (s0, s1, b0, b1), = reveal_windows(face_points(PointGrid(xyz), wall), wall)
+    assert s0 == pytest.approx(x0, abs=0.02) and s1 == pytest.approx(x1, abs=0.02)
+    assert b0 == pytest.approx(z0, abs=0.02) and b1 == pytest.approx(z1, abs=0.02)
+
+
 def test_a_rooms_ceiling_is_the_highest_strong_level_not_a_wardrobe_top():
     from model_runtime.geometric import _ceiling_level
     rng = np.random.default_rng(6)
