@@ -19,6 +19,7 @@ numpy only.
 from __future__ import annotations
 
 import math
+from statistics import median  # of a few Python numbers: numpy's call costs more than the work
 
 import numpy as np
 
@@ -114,7 +115,7 @@ def image_holes(face: Face, wall: Wall) -> list[tuple[str, Box]]:
         if WINDOW_WIDTH[0] <= width <= WINDOW_WIDTH[1]:
             tops = [np.argmax(occupied[k, door_rows:]) + door_rows if occupied[k, door_rows:].any() else nz
                     for k in range(k0, k1)]
-            top = float(np.median(tops)) * cell
+            top = float(median(tops)) * cell
             box = (k0 * cell, k1 * cell, base, base + top)
             kind = floor_hole_kind(width, top - cell)  # the image's top is a cell coarse
             # An open leaf can stand in front of a door, from the floor to its head, so a door
@@ -137,8 +138,8 @@ def image_holes(face: Face, wall: Wall) -> list[tuple[str, Box]]:
         width = (k1 - k0) * cell
         if not WINDOW_WIDTH[0] <= width + slack and width <= WINDOW_WIDTH[1]:
             continue
-        z0 = float(np.median([spans[k][0] for k in range(k0, k1)])) * cell
-        z1 = float(np.median([spans[k][1] for k in range(k0, k1)])) * cell
+        z0 = median(spans[k][0] for k in range(k0, k1)) * cell
+        z1 = median(spans[k][1] for k in range(k0, k1)) * cell
         i0, i1 = int(z0 / cell), max(int(z1 / cell), int(z0 / cell) + 1)
         k0, k1 = _widened(occupied, k0, k1, i0, i1)
         if (k1 - k0) * cell > WINDOW_WIDTH[1]:

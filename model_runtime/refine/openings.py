@@ -12,6 +12,7 @@ model's values.
 from __future__ import annotations
 
 from dataclasses import dataclass, replace
+from statistics import median  # of a few Python numbers: numpy's call costs more than the work
 
 import numpy as np
 
@@ -111,7 +112,7 @@ def fit_opening(grid: PointGrid, opening: Opening, wall: Wall, behind: Wall | No
                 for row in centre_z + height * np.array([-0.25, 0.0, 0.25])]
         runs = [r for r in runs if r is not None]
         if runs:
-            sides.append((float(np.median([r[0] for r in runs])), float(np.median([r[1] for r in runs]))))
+            sides.append((median(r[0] for r in runs), median(r[1] for r in runs)))
     if sides:
         left, right = min(r[0] for r in sides), max(r[1] for r in sides)
         found += 2
@@ -138,7 +139,7 @@ def fit_opening(grid: PointGrid, opening: Opening, wall: Wall, behind: Wall | No
             if run is not None and 0.5 * height < run[1] - (base if is_door else run[0]) < 1.6 * height:
                 runs.append(run)
         if runs:
-            ends.append((float(np.median([r[0] for r in runs])), float(np.median([r[1] for r in runs]))))
+            ends.append((median(r[0] for r in runs), median(r[1] for r in runs)))
     if ends:
         bottom, top = min(e[0] for e in ends), max(e[1] for e in ends)
         found += 2
