@@ -10,7 +10,11 @@ walls nor leaving real ones out pays; a stretch of surface counts once, so writi
 wall twice gains nothing. The network's scene is taken when its support
 exceeds the geometric one's by MARGIN (a share of the larger), or when the geometric
 method found no walls — a walk that closed no room still gets the network's reading
-of it, its confidences telling the user which entities to check — and then takes in
+of it, its confidences telling the user which entities to check — or when both read
+the same lines (AGREE of each one's wall length along the other's walls) and the
+network, with no less support, reads them with fewer walls: its walls were refined
+onto those lines, so it is as exact there, and the geometric method's extra walls are
+steps it took around furniture standing against a wall. The network's scene then takes in
 the geometric walls it missed that the points show (confidence at least CLEAR, not
 along a wall of its own), and carries the geometric method's doors and windows where
 they fit its walls, each on one parallel to the wall it was found in (the network
@@ -43,6 +47,7 @@ WEAK = 0.5  # a geometric wall supported this little may be moved onto the netwo
 BETTER = 0.15  # …where that one's confidence is higher by this, and at least CLEAR
 SAME_LINE = math.radians(3.0), 0.04  # parallel within this, and this close (m) across: one line
 MOVE = 1.0  # m: the farthest a geometric wall is moved across
+AGREE = 0.9  # share of each scene's wall length along the other's walls: the two read the same lines
 
 
 def support(scene: Scene) -> float:
@@ -84,7 +89,8 @@ def _overlap(wall, others) -> float:
 def choose(network: Scene, geometric: Scene) -> tuple[Scene, dict]:
     """(the chosen scene, {"chosen": "network" | "geometric", "support": {...}})."""
     s_net, s_geo = support(network), support(geometric)
-    take_network = not geometric.walls or s_net > s_geo + MARGIN * max(abs(s_net), abs(s_geo), 1e-9)
+    take_network = (not geometric.walls or s_net > s_geo + MARGIN * max(abs(s_net), abs(s_geo), 1e-9)
+                    or (len(network.walls) < len(geometric.walls) and s_net >= s_geo and _same_lines(network, geometric)))
     take_geometric = not take_network
     moved = 0
     if take_geometric:
@@ -94,6 +100,13 @@ def choose(network: Scene, geometric: Scene) -> tuple[Scene, dict]:
     return chosen, {
         "chosen": "geometric" if take_geometric else "network", "walls_from_network": moved,
         "support": {"network": round(s_net, 3), "geometric": round(s_geo, 3)}}
+
+
+def _same_lines(a: Scene, b: Scene) -> bool:
+    """Whether the two scenes' walls stand on the same lines: AGREE of each one's wall
+    length lies along the other's walls."""
+    return all(sum(_overlap(w, other.walls) for w in one.walls) >= AGREE * sum(geometry.wall_vector(w)[1] for w in one.walls)
+               for one, other in ((a, b), (b, a)))
 
 
 def _weak_walls_onto_network(geometric: Scene, network: Scene) -> tuple[Scene, int]:

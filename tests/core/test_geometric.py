@@ -172,6 +172,21 @@ def test_hybrid_keeps_the_geometric_scene_unless_the_points_clearly_support_the_
     assert choose(invented, Scene())[0] is invented  # nothing found is no better answer
 
 
+def test_hybrid_takes_the_network_where_both_read_the_same_lines_and_it_needs_fewer_walls():
+    def room(north_y, conf, split=False):
+        corners = [(0, 0), (2, 0), (4, 0), (4, north_y), (0, north_y)] if split else [(0, 0), (4, 0), (4, north_y), (0, north_y)]
+        return [_wall(i, corners[i], corners[(i + 1) % len(corners)], conf) for i in range(len(corners))]
+
+    geometric = Scene(walls=room(3.0, 0.8, split=True))  # its south wall in two pieces
+    chosen, info = choose(Scene(walls=room(3.0, 0.8)), geometric)
+    assert info["chosen"] == "network" and len(chosen.walls) == 4
+    # Less support, or other lines (the north wall 0.3 m off), and the geometric scene stands.
+    assert choose(Scene(walls=room(3.0, 0.7)), geometric)[1]["chosen"] == "geometric"
+    assert choose(Scene(walls=room(3.3, 0.8)), geometric)[1]["chosen"] == "geometric"
+    # Fewer walls alone is no reason: the network missing one is not the simpler reading.
+    assert choose(Scene(walls=room(3.0, 0.8)[:3]), Scene(walls=room(3.0, 0.8)))[1]["chosen"] == "geometric"
+
+
 def test_a_wall_written_twice_adds_no_support():
     good = Scene(walls=[_wall(0, (0, 0), (4, 0), 0.9), _wall(1, (4, 0), (4, 3), 0.9)])
     twice = Scene(walls=[*good.walls, _wall(2, (3, 0.02), (1, 0.02), 0.9), _wall(3, (2, -0.03), (6, -0.03), 0.9)])
