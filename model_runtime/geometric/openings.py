@@ -6,9 +6,12 @@ candidate is then fitted exactly as the refinement fits a predicted opening
 (`refine.openings.fit_opening`; a hole from the floor as a door is), and kept only if
 that finds its edges and the fitted rectangle still has an opening's size: a hole from
 the floor through an outside wall that is no door's size is a window reaching the
-floor. Of two that overlap, a window whose reveal shows its sill stands first (no door
-has one), then a door, then the better fit — so an opening seen from both faces of a
-partition is one opening, fitted from the face that shows it best. numpy only.
+floor. A window through a partition must be fitted surely (PARTITION_WINDOW): rooms
+have their windows in outside walls, and a hole through both faces of a partition
+that is no door is more often a stretch of both the scan missed. Of two that overlap,
+a window whose reveal shows its sill stands first (no door has one), then a door,
+then the better fit — so an opening seen from both faces of a partition is one
+opening, fitted from the face that shows it best. numpy only.
 """
 
 from __future__ import annotations
@@ -30,6 +33,7 @@ PARTITION_DEPTH = 0.4  # m: a parallel wall this close behind a face is the part
 BELOW_CEILING = 0.1  # m: a window reaching the floor stops at least this far below the ceiling
 FLOOR_WINDOW_MAX_HEIGHT = 3.5  # m: and is no taller than a storey
 TWIN_REACH = 0.4  # m: an opening seen from both faces of a partition: its two fits' centres are this close
+PARTITION_WINDOW = 0.8  # a window through a partition (rare: rooms have them in outside walls) needs a fit this sure
 MIN_FACE_DENSITY = 10.0  # points per m²: a face seen more sparsely tells nothing of its holes
 
 
@@ -38,11 +42,13 @@ def find_openings(scene: Scene, xyz: np.ndarray) -> Scene:
     grid = PointGrid(xyz)
     candidates: list = []
     density = {}  # points per m² on each wall's face
+    partition = {}  # whether each wall is a face of a partition
     for wall in scene.walls:
         face = face_points(grid, wall)
         density[wall.id] = face_density(face, wall)
         holes = wall_holes(grid, wall, face)  # where the image and a reveal find one window, the better fit stands
         behind = _faces_behind(wall, scene.walls)
+        partition[wall.id] = bool(behind)
         if behind:
             holes = [(kind, box) for kind, box in holes if not any(_closed_at(face, d, box) for d in behind)]
         for kind, box in holes:
@@ -59,9 +65,13 @@ def find_openings(scene: Scene, xyz: np.ndarray) -> Scene:
         wall = walls[attached.wall0_id]
         fit = fit_opening(grid, attached, wall, behind, density[wall.id], level_reach=SEARCH)
         sized = _as_sized(fit.opening, wall, behind)
-        if fit.edges_found >= 3 and sized is not None:
-            rank = 0 if isinstance(sized, Window) and fit.sill_seen else (1 if isinstance(sized, Door) else 2)
-            openings.append((rank, with_confidence(sized, 0.25 * fit.edges_found * fit.emptiness)))
+        sure = 0.25 * fit.edges_found * fit.emptiness
+        if fit.edges_found < 3 or sized is None:
+            continue
+        if isinstance(sized, Window) and partition[wall.id] and sure < PARTITION_WINDOW:
+            continue
+        rank = 0 if isinstance(sized, Window) and fit.sill_seen else (1 if isinstance(sized, Door) else 2)
+        openings.append((rank, with_confidence(sized, sure)))
     kept: list = []
     # Of two that overlap, a window whose sill the reveal shows (no door has one), then a
     # door (a hole from the floor is the surer sign than a window's), else the surer fit.

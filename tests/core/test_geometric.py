@@ -34,12 +34,13 @@ def _window_reveal(rng, x0, x1, z0, z1, depth=0.2, step=0.02):
     return np.concatenate(parts) + rng.normal(0, 0.003, (sum(len(p) for p in parts), 3))
 
 
-def _two_rooms(rng, reveal=True, round_hole=False, window=(1.4, 2.6, 0.9, 1.9)):
+def _two_rooms(rng, reveal=True, round_hole=False, window=(1.4, 2.6, 0.9, 1.9), partition_window=None):
     """Rooms 4 × 3 m and 3 × 3 m side by side, a 0.15 m partition at x = 4…4.15 with a
     0.9 m door, a 1.2 × 1.0 m window (x0, x1, z0, z1) in the first room's south wall
     (with its reveal through the wall, unless `reveal` is False); with `round_hole` the
     south wall has no window but misses a round patch of points there (glass, a shiny
-    surface); ceiling 2.6 m."""
+    surface); `partition_window` (y0, y1, z0, z1): a hole through both faces of the
+    partition; ceiling 2.6 m."""
     h = 2.6
     parts = []
     door = (1.0, 1.9, -1.0, 2.05)
@@ -54,6 +55,9 @@ def _two_rooms(rng, reveal=True, round_hole=False, window=(1.4, 2.6, 0.9, 1.9)):
                 holes = [door]
             if r == 1 and k == 3:  # the same door from the other side (this face runs from y=3 to 0)
                 holes = [(3 - door[1], 3 - door[0], door[2], door[3])]
+            if partition_window and k in (1, 3) and r == (0 if k == 1 else 1):  # through both faces
+                y0, y1, z0, z1 = partition_window
+                holes = holes + [(y0, y1, z0, z1) if k == 1 else (3 - y1, 3 - y0, z0, z1)]
             face = _face(rng, a, b, 0.0, h, holes=[] if round_hole and r == 0 and k == 0 else holes)
             if round_hole and r == 0 and k == 0:
                 face = face[np.hypot(face[:, 0] - 2.0, face[:, 2] - 1.4) > 0.55]
@@ -92,6 +96,18 @@ def test_a_round_patch_the_scan_missed_is_no_window_and_a_square_hole_is_one_wit
     scene, _ = reconstruct(_two_rooms(np.random.default_rng(0), reveal=False))
     assert len(scene.windows) == 1  # cut square: a window, though its reveal was not seen
     assert scene.windows[0].width == pytest.approx(1.2, abs=0.04)
+
+
+def test_a_window_through_a_partition_must_be_fitted_surely(monkeypatch):
+    import model_runtime.geometric.openings as openings
+    xyz = _two_rooms(np.random.default_rng(0), partition_window=(2.1, 2.7, 1.0, 1.8))
+    scene, _ = reconstruct(xyz)
+    assert len(scene.doors) == 1 and len(scene.windows) == 2  # cut square through both faces: sure enough
+    inner = next(w for w in scene.windows if w.position[0] > 3.9)
+    assert float(inner.extra["confidence"]) >= openings.PARTITION_WINDOW
+    monkeypatch.setattr(openings, "PARTITION_WINDOW", float(inner.extra["confidence"]) + 0.01)
+    scene, _ = reconstruct(xyz)  # the same fit, short of the bar: the outside wall's window alone stands
+    assert len(scene.doors) == 1 and [round(w.position[1], 2) for w in scene.windows] == [0.0]
 
 
 @pytest.mark.parametrize("x0, x1, z1", [(1.4, 1.9, 2.2), (1.4, 2.4, 2.45)])
