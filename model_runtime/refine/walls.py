@@ -20,6 +20,7 @@ PRE_SNAP = math.radians(6.0)  # a predicted direction this close to the main axe
 SNAP_ANGLE = math.radians(2.0)  # a fitted direction this close to the scene's main axes is taken as exactly on them
 PARALLEL_ANGLE = math.radians(1.0)  # other walls this close in direction are made parallel
 CORNER_REACH = 0.35  # m: wall ends this close (in the prediction) are one corner of the room
+FACE_END = 0.05  # m: a wall whose points end this close to a partition's nearer face ends there
 FREE_END_REACH = 0.5  # m: a free end moves to the last points at most this far
 HEIGHT_REACH = 0.3  # m: floor/ceiling peaks this close to the predicted base/top are taken
 BESIDE = 0.6  # m: floor and ceiling are read this far either side of a wall
@@ -300,17 +301,20 @@ def refine_walls(grid: PointGrid, walls: list[Wall], supports: list[WallSupport]
         foot = p + ((ends[e] - p) @ u) * u  # the predicted end, on the fitted line
         distance = np.linalg.norm(ends - ends[e], axis=1)
         distance[[2 * i, 2 * i + 1]] = np.inf
-        corner = None
-        for other in np.argsort(distance):  # the nearest end of another, non-parallel wall
+        corners = []
+        for other in np.argsort(distance):  # the ends of other, non-parallel walls near this one
             if distance[other] > CORNER_REACH:
                 break
             if weak[other // 2] and not weak[i]:
                 continue
             q, v = lines[other // 2]
-            corner = line_crossing(p, u, q, v)
-            if corner is not None and np.linalg.norm(corner - foot) < 2 * CORNER_REACH:
-                break
-            corner = None
+            crossing = line_crossing(p, u, q, v)
+            if crossing is not None and np.linalg.norm(crossing - foot) < 2 * CORNER_REACH:
+                corners.append((crossing, v))
+        corner = corners[0][0] if corners else None
+        if len(corners) > 1:
+            corner = _nearer_face(corner, corners, _last_points(supports[i], p, u, foot, ends[e ^ 1]), u,
+                                  towards_body=(ends[e ^ 1] - ends[e]) @ u > 0)
         if corner is None:
             corner = _free_end(foot, supports[i], p, u, is_start=(e % 2 == 0), other_end=ends[e ^ 1])
         new_ends[e] = corner
@@ -348,15 +352,38 @@ def _meets_fitted(e: int, ends: np.ndarray, supports: list[WallSupport], held) -
                and supports[o // 2].fit is not None for o in range(len(ends)))
 
 
+def _nearer_face(corner: np.ndarray, corners: list, last: np.ndarray | None, u: np.ndarray, towards_body: bool) -> np.ndarray:
+    """The corner where a wall meets a partition: the prediction pairs each end with the
+    nearest end of another wall, and at a partition the two faces' walls end within a
+    thickness of each other — the nearest may be the face of the room beyond. Where the
+    wall's points stop short of that corner, at the crossing with a wall parallel to that
+    one and PARTITION away on the wall's own side (within FACE_END), that is its room's
+    face of the partition and the wall ends there. `corners`: (crossing, the other wall's direction), nearest end
+    first; `last`: where the wall's points end (None: too few to tell)."""
+    if last is None or np.linalg.norm(last - corner) <= PARTITION[0]:
+        return corner
+    for crossing, v in corners[1:]:
+        step = float((crossing - corner) @ u) * (1.0 if towards_body else -1.0)
+        if abs(float(v @ corners[0][1])) > math.cos(math.radians(5.0)) and PARTITION[0] < step < PARTITION[1] \
+                and np.linalg.norm(last - crossing) < FACE_END:
+            return crossing
+    return corner
+
+
+def _last_points(support: WallSupport, p: np.ndarray, u: np.ndarray, foot: np.ndarray, other_end: np.ndarray) -> np.ndarray | None:
+    """Where the wall's points end towards `foot` (on its fitted line p + s·u), or None if too few."""
+    if support.fit is None or len(support.xy) < 10:
+        return None
+    s = (support.xy - p) @ u
+    last = np.quantile(s, 0.002) if (foot - p) @ u < (other_end - p) @ u else np.quantile(s, 0.998)
+    return p + last * u
+
+
 def _free_end(foot: np.ndarray, support: WallSupport, p: np.ndarray, u: np.ndarray, *, is_start: bool,
               other_end: np.ndarray) -> np.ndarray:
     """A wall end no other wall meets: at the last of its points, if they end near the prediction."""
-    if support.fit is None or len(support.xy) < 10:
-        return foot
-    s = (support.xy - p) @ u
-    s_foot, s_other = (foot - p) @ u, (other_end - p) @ u
-    last = np.quantile(s, 0.002) if s_foot < s_other else np.quantile(s, 0.998)
-    return p + last * u if abs(last - s_foot) < FREE_END_REACH else foot
+    last = _last_points(support, p, u, foot, other_end)
+    return last if last is not None and np.linalg.norm(last - foot) < FREE_END_REACH else foot
 
 
 def _base_and_height(grid: PointGrid, wall: Wall, a: np.ndarray, b: np.ndarray, support: WallSupport) -> tuple[float, float]:

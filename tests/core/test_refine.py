@@ -349,3 +349,21 @@ def test_a_barely_seen_wall_fixes_no_corner_of_its_well_seen_neighbours():
     south, east_wall, north = refined.walls[0], refined.walls[1], refined.walls[2]
     assert south.b[0] == pytest.approx(4.0, abs=0.03) and north.a[0] == pytest.approx(4.0, abs=0.03)
     assert east_wall.a[:2] == pytest.approx(south.b[:2]) and east_wall.b[:2] == pytest.approx(north.a[:2])
+
+
+def test_a_wall_meeting_a_partition_ends_at_its_own_rooms_face():
+    # Room A's north face at y = 0, room B's south face at y = 0.15: one partition. B's west
+    # wall (x = 0) was predicted to start at (0, 0), the end of A's wall — the nearest end,
+    # but the face of the room beyond. Its points start at y = 0.15: it ends on B's face.
+    rng = np.random.default_rng(3)
+    xyz = np.concatenate([_plane_points(rng, (4, 0), (0, 0), 0.0, 2.5), _plane_points(rng, (0, 0.15), (4, 0.15), 0.0, 2.5),
+                          _plane_points(rng, (0, 0.15), (0, 3), 0.0, 2.5)])
+    predicted = [Wall(0, (4.0, 0.0, 0.0), (0.0, 0.0, 0.0), 2.5), Wall(1, (0.0, 0.15, 0.0), (4.0, 0.15, 0.0), 2.5),
+                 Wall(2, (0.0, 0.0, 0.0), (0.0, 3.0, 0.0), 2.5)]
+    refined, _ = refine_scene(Scene(walls=predicted), xyz)
+    assert refined.walls[2].a[:2] == pytest.approx((0.0, 0.15), abs=0.02)
+    assert refined.walls[1].a[:2] == pytest.approx((0.0, 0.15), abs=0.02)  # its corner with B's face
+    # A wall whose points do reach the nearest end (A's west wall, below) keeps that corner.
+    west_a = Wall(3, (0.0, 0.0, 0.0), (0.0, -3.0, 0.0), 2.5)
+    refined, _ = refine_scene(Scene(walls=predicted[:2] + [west_a]), np.r_[xyz, _plane_points(rng, (0, 0), (0, -3), 0.0, 2.5)])
+    assert refined.walls[2].a[:2] == pytest.approx((0.0, 0.0), abs=0.02)
