@@ -38,9 +38,6 @@ SLACK_MIN_POINTS = 1.0  # expected points per cell, at least, for the slack: spa
 FRAMED = 0.4  # share of the ring of cells around a window's hole that must have points
 SHADOW = 0.5  # a hole whose cells are this often covered by points in front of the wall is hidden, not open
 FRONT = (0.05, 1.2)  # m in front of the face (into the room) that can hide it
-BLOCKED_BELOW = 0.4  # m: a hole from the floor this far up mostly hidden (SHADOW)…
-CLEAR_ABOVE = 1.2  # m: …and clear (hidden at most BLOCKED_CLEAR) from this up to DOOR_MIN_TOP is no door
-BLOCKED_CLEAR = 0.25
 REVEAL_MIN = 8  # points
 REVEAL_BIN = 0.05  # m: resolution along the wall of the points behind its face
 REVEAL_QUANTILE = 0.03  # a reveal's extent: its points' quantiles, clear of a stray few
@@ -118,11 +115,7 @@ def image_holes(face: Face, wall: Wall) -> list[tuple[str, Box]]:
             top = float(median(tops)) * cell
             box = (k0 * cell, k1 * cell, base, base + top)
             kind = floor_hole_kind(width, top - cell)  # the image's top is a cell coarse
-            # An open leaf can stand in front of a door, from the floor to its head, so a door
-            # may be hidden — but not below only: there furniture stands, before a wall or a
-            # window above it, and no one walks through.
-            if _blocked(hidden[k0:k1], cell):
-                kind = None
+            # An open leaf can stand in front of a door, so what hides a door is not asked: its reveal is.
             if kind and top < wall.height - 0.02 and (_revealed(s, z, d, *box) or _square_cut(s[on], z[on], *box, door=True)):
                 holes.append((kind, box))
     window_cols = np.zeros(nu, bool)
@@ -149,15 +142,6 @@ def image_holes(face: Face, wall: Wall) -> list[tuple[str, Box]]:
                 and (_revealed(s, z, d, *box) or _square_cut(s[on], z[on], *box)):
             holes.append(("window", box))
     return holes
-
-
-def _blocked(hidden: np.ndarray, cell: float) -> bool:
-    """Whether the columns of a hole from the floor (`hidden`: their cells covered by
-    points in front of the wall) are hidden low down and clear higher up: something
-    stands before them from the floor, as furniture does."""
-    low = hidden[:, 1:max(2, int(BLOCKED_BELOW / cell))]
-    high = hidden[:, int(CLEAR_ABOVE / cell):max(int(CLEAR_ABOVE / cell) + 1, int(DOOR_MIN_TOP / cell))]
-    return bool(low.size and high.size and low.mean() >= SHADOW and high.mean() <= BLOCKED_CLEAR)
 
 
 def _widened(occupied: np.ndarray, k0: int, k1: int, i0: int, i1: int) -> tuple[int, int]:

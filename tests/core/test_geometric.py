@@ -410,27 +410,6 @@ def test_a_reveal_window_is_as_wide_as_its_reveal_not_its_bins():
     assert b0 == pytest.approx(z0, abs=0.02) and b1 == pytest.approx(z1, abs=0.02)
 
 
-def test_a_hole_from_the_floor_with_furniture_before_its_lower_part_is_no_door():
-    """A 0.8 m hole through the wall from the floor to 2.1 m, its reveal seen: a door. With
-    a sofa before it (its front 0.4 m out, up to 0.85 m) the face below is hidden and the
-    rest open: a window above the sofa, or wall the scan missed — not a door."""
-    from model_runtime.refine.holes import face_points, image_holes
-    from model_runtime.refine.grid import PointGrid
-    rng = np.random.default_rng(7)
-    x0, x1, top = 1.5, 2.3, 2.1
-    face = rng.uniform([0, -0.005, 0], [4, 0.005, 2.6], (4000, 3))
-    face = face[~((face[:, 0] > x0) & (face[:, 0] < x1) & (face[:, 2] < top))]
-    s, dd = (g.ravel() for g in np.meshgrid(np.arange(x0, x1, 0.02), np.arange(0.0, 0.2, 0.02)))
-    z, dz = (g.ravel() for g in np.meshgrid(np.arange(0.0, top, 0.02), np.arange(0.0, 0.2, 0.02)))
-    reveal = np.r_[np.c_[s, -dd, np.full(len(s), top)], np.c_[np.full(len(z), x0), -dz, z], np.c_[np.full(len(z), x1), -dz, z]]
-    wall = Wall(0, (0.0, 0.0, 0.0), (4.0, 0.0, 0.0), 2.6)
-    doors = [box for kind, box in image_holes(face_points(PointGrid(np.r_[face, reveal]), wall), wall) if kind == "door"]
-    assert len(doors) == 1 and doors[0][0] == pytest.approx(x0, abs=0.1) and doors[0][1] == pytest.approx(x1, abs=0.1)
-    sofa = np.c_[rng.uniform(1.0, 2.8, 1500), np.full(1500, 0.4), rng.uniform(0.0, 0.85, 1500)]
-    seen = np.r_[face[~((face[:, 0] > 1.0) & (face[:, 0] < 2.8) & (face[:, 2] < 0.85))], reveal[reveal[:, 2] > 0.85], sofa]
-    assert not [k for k, _ in image_holes(face_points(PointGrid(seen), wall), wall) if k == "door"]
-
-
 def test_a_rooms_ceiling_is_the_highest_strong_level_not_a_wardrobe_top():
     from model_runtime.geometric import _ceiling_level
     rng = np.random.default_rng(6)
