@@ -37,7 +37,7 @@ from model_runtime.synth import generate_scene
 METHODS = ("network", "geometric", "hybrid")
 STAGES = {"network": ("read", "preprocess", "encoder", "decoder", "postprocess", "refine"),
           "geometric": ("read", "preprocess", "geometric"),
-          "hybrid": ("read", "preprocess", "encoder", "decoder", "postprocess", "refine", "geometric")}
+          "hybrid": ("read", "preprocess", "encoder", "decoder", "postprocess", "refine", "geometric", "hybrid")}
 SETS = {"clean": (2_100_000, "normal", False), "hard": (2_200_000, "hard", True)}
 TARGET_HARD_MEAN = 0.90
 TARGET_GEOMETRIC_S = 0.3

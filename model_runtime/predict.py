@@ -25,7 +25,7 @@ from .pointcloud.readers import add_reader_arguments, reader_options
 
 DEFAULT_WEIGHTS = Path(__file__).parent / "weights" / "scenescript_small.npz"
 BACKENDS = ("numpy", "torch")
-STAGES = ("read", "preprocess", "encoder", "decoder", "postprocess", "refine", "geometric")
+STAGES = ("read", "preprocess", "encoder", "decoder", "postprocess", "refine", "geometric", "hybrid")
 METHODS = ("network", "geometric", "hybrid")  # see model_runtime.geometric and model_runtime.hybrid
 DEFAULT_METHOD = "hybrid"  # the best of the three on average in bench_methods (README)
 SCENE_POINTS = "semidense_points.csv.gz"  # the dataset's scan inside a scene folder
@@ -150,12 +150,13 @@ def predict_scan(path_or_cloud, *, weights=None, backend: str = "numpy", max_len
         from . import geometric, hybrid
 
         found, _ = geometric.reconstruct(points)
+        lap("geometric", 0.98, f"{len(found.walls)} walls from the points alone")
         if method == "geometric":
             scene = unrefined = found
         else:
             network_scene = scene
             scene, choice = hybrid.choose(network_scene, found)
-        lap("geometric", 0.99, f"{len(found.walls)} walls from the points alone")
+            lap("hybrid", 0.99, f"took the {choice['chosen']} scene")
     up_axis = prepared.frame.up if prepared.frame is not None else "z"
     if choice is not None:  # both candidates, for comparisons (benchmarks), in the scan's frame
         choice["scenes"] = {"network": network_scene_to_scan(network_scene, CleanReport(), prepared.to_scan, up_axis),

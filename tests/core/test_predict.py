@@ -115,7 +115,8 @@ def test_find_scans_names_scene_folders_and_skips_scripts(tmp_path):
 def test_predict_scan_on_an_array_with_random_weights(weights):
     timings = {}
     scene, info = predict_scan(box_room(seed=3), weights=weights / "busy.npz", timings=timings)
-    assert set(timings) == {"read", "preprocess", "encoder", "decoder", "postprocess", "refine", "geometric"}
+    assert set(timings) == {"read", "preprocess", "encoder", "decoder", "postprocess", "refine", "geometric", "hybrid"}
+    assert timings["geometric"] > 0 and timings["hybrid"] > 0  # the rule's time is its own, not the geometric method's
     assert info["lines"] == 24 and info["hit_length_limit"]
     assert info["refined"] is not None and "unrefined" in info
     assert sum(info["removed"].values()) + len(scene) >= 1
