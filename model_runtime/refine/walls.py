@@ -278,6 +278,9 @@ def refine_walls(grid: PointGrid, walls: list[Wall], supports: list[WallSupport]
     not being refined) are returned as they are, except for an end they share with a
     fitted wall, which follows it.
 
+    Where two walls' ends are near this one's, the nearest's is the corner, unless the
+    wall's points stop at the other's line: the two faces of a partition (`_nearer_face`).
+
     With `weak_ends` (a predicted layout), a wall the points barely show (`_barely_seen`)
     fixes no corner: its line is the network's, often centimetres off, and would end its
     well-seen neighbours there. They end at their own last points instead, and the weak
@@ -358,8 +361,9 @@ def _nearer_face(corner: np.ndarray, corners: list, last: np.ndarray | None, u: 
     thickness of each other — the nearest may be the face of the room beyond. Where the
     wall's points stop short of that corner, at the crossing with a wall parallel to that
     one and PARTITION away on the wall's own side (within FACE_END), that is its room's
-    face of the partition and the wall ends there. `corners`: (crossing, the other wall's direction), nearest end
-    first; `last`: where the wall's points end (None: too few to tell)."""
+    face of the partition and the wall ends there. `corners`: (crossing, the other
+    wall's direction), nearest end first; `last`: where the wall's points end (None: too
+    few to tell)."""
     if last is None or np.linalg.norm(last - corner) <= PARTITION[0]:
         return corner
     for crossing, v in corners[1:]:
