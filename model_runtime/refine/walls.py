@@ -319,7 +319,7 @@ def refine_walls(grid: PointGrid, walls: list[Wall], supports: list[WallSupport]
             corner = _nearer_face(corner, corners, _last_points(supports[i], p, u, foot, ends[e ^ 1]), u,
                                   towards_body=(ends[e ^ 1] - ends[e]) @ u > 0)
         if corner is None:
-            corner = _free_end(foot, supports[i], p, u, is_start=(e % 2 == 0), other_end=ends[e ^ 1])
+            corner = _free_end(foot, supports[i], p, u, other_end=ends[e ^ 1])
         new_ends[e] = corner
     for e in np.flatnonzero(np.repeat(weak, 2)):  # a weak wall's ends onto its well-seen neighbours' new ends
         distance = np.linalg.norm(ends - ends[e], axis=1)
@@ -383,8 +383,7 @@ def _last_points(support: WallSupport, p: np.ndarray, u: np.ndarray, foot: np.nd
     return p + last * u
 
 
-def _free_end(foot: np.ndarray, support: WallSupport, p: np.ndarray, u: np.ndarray, *, is_start: bool,
-              other_end: np.ndarray) -> np.ndarray:
+def _free_end(foot: np.ndarray, support: WallSupport, p: np.ndarray, u: np.ndarray, *, other_end: np.ndarray) -> np.ndarray:
     """A wall end no other wall meets: at the last of its points, if they end near the prediction."""
     last = _last_points(support, p, u, foot, other_end)
     return last if last is not None and np.linalg.norm(last - foot) < FREE_END_REACH else foot
