@@ -128,9 +128,9 @@ def plain_direction(wall: Wall) -> tuple[float, float, float]:
     return (dx / length, dy / length, length) if length > 0 else (1.0, 0.0, 0.0)
 
 
-def _offset_and_length(point, wall: Wall) -> tuple[float, float, float]:
-    """`offset_on_wall` and the wall's length in plain floats (`plain_direction`): this runs
-    for every opening-wall pair."""
+def plain_offset(point, wall: Wall) -> tuple[float, float, float]:
+    """(along, across, the wall's length): `offset_on_wall` in plain floats
+    (`plain_direction`), for loops over every opening-wall or wall-wall pair."""
     ux, uy, length = plain_direction(wall)
     px, py = point[0] - wall.a[0], point[1] - wall.a[1]
     return px * ux + py * uy, ux * py - uy * px, length
@@ -138,7 +138,7 @@ def _offset_and_length(point, wall: Wall) -> tuple[float, float, float]:
 
 def _fits_on_wall(opening: Opening, wall: Wall, offset: float = MAX_OPENING_OFFSET) -> str | None:
     """None if the opening lies on the wall, else why not."""
-    s, d, length = _offset_and_length(opening.position, wall)
+    s, d, length = plain_offset(opening.position, wall)
     if length < MIN_WALL_LENGTH:
         return f"stands on wall {wall.id}, which has zero length"
     if abs(d) > offset:
@@ -207,7 +207,7 @@ def check_openings(scene: Scene) -> list[LineError]:
 def nearest_walls(opening: Opening, walls: list[Wall], offset: float = MAX_OPENING_OFFSET) -> list[Wall]:
     """Walls the opening fits on, nearest first."""
     fits = [w for w in walls if _fits_on_wall(opening, w, offset) is None]
-    return sorted(fits, key=lambda w: abs(_offset_and_length(opening.position, w)[1]))
+    return sorted(fits, key=lambda w: abs(plain_offset(opening.position, w)[1]))
 
 
 def attach_opening(opening: Opening, walls: list[Wall], *, second_wall: bool | None = None) -> Opening | None:

@@ -110,7 +110,7 @@ def _as_sized(o, wall: Wall, behind: Wall | None):
 def _faces_behind(wall: Wall, walls: list[Wall]) -> list[float]:
     """The offsets (negative: behind the face) of the other faces of the partition this
     wall is a face of: parallel walls within PARTITION_DEPTH behind it, overlapping it.
-    In plain floats (`geometry.plain_direction`): this runs for every pair of walls."""
+    In plain floats (`geometry.plain_direction`, `plain_offset`): this runs for every pair of walls."""
     ux, uy, length = geometry.plain_direction(wall)
     parallel = math.sin(geometry.PARALLEL_TOL)
     found = []
@@ -120,8 +120,7 @@ def _faces_behind(wall: Wall, walls: list[Wall]) -> list[float]:
         vx, vy, _ = geometry.plain_direction(other)
         if abs(ux * vy - uy * vx) > parallel:
             continue
-        (sa, da), (sb, db) = ((px * ux + py * uy, ux * py - uy * px) for px, py in
-                              ((p[0] - wall.a[0], p[1] - wall.a[1]) for p in (other.a, other.b)))
+        (sa, da, _), (sb, db, _) = geometry.plain_offset(other.a, wall), geometry.plain_offset(other.b, wall)
         if -PARTITION_DEPTH < (da + db) / 2 < -REVEAL_DEPTH[0] and min(sa, sb) < length and max(sa, sb) > 0:
             found.append((da + db) / 2)
     return found
