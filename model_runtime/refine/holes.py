@@ -40,6 +40,8 @@ SHADOW = 0.5  # a hole whose cells are this often covered by points in front of 
 FRONT = (0.05, 1.2)  # m in front of the face (into the room) that can hide it
 REVEAL_MIN = 8  # points
 REVEAL_BIN = 0.05  # m: resolution along the wall of the points behind its face
+BEHIND_CELL = 0.2  # m: squares of a wall's area counted as having points behind its face or not
+BEHIND_PARTITION = 0.35  # share of them: more, and what is behind the face is a partition's other side
 REVEAL_QUANTILE = 0.03  # a reveal's extent: its points' quantiles, clear of a stray few
 OPEN_SHARE = 0.3  # a window's face holds at most this share of the density beside it
 STRAIGHT_AT = (0.15, 0.5, 0.85)  # of a hole's height (and width): where its edges are read
@@ -166,11 +168,11 @@ def reveal_windows(face: Face, wall: Wall) -> list[Box]:
     behind = behind_face(d) & (z > base + 0.1) & (z < base + wall.height - 0.05)
     if np.count_nonzero(behind) < REVEAL_MIN or length < 0.5:
         return []
+    if _behind_share(s[behind], z[behind] - base, length, wall.height) > BEHIND_PARTITION:
+        return []  # something all over behind the face: a partition's other side
     n = max(1, int(length / REVEAL_BIN))
     filled = np.zeros(n, bool)
     filled[np.clip((s[behind] / REVEAL_BIN).astype(int), 0, n - 1)] = True
-    if filled.mean() > 0.6:  # something all along behind the face: a partition's other side
-        return []
     on = np.abs(d) < FACE_BAND
     found = []
     for k0, k1 in _runs(_closed(filled, 2)):
@@ -187,6 +189,14 @@ def reveal_windows(face: Face, wall: Wall) -> list[Box]:
         if inside < OPEN_SHARE * around:
             found.append((s0, s1, z0, z1))
     return found
+
+
+def _behind_share(s, z, length: float, height: float) -> float:
+    """The share of the wall's area (in BEHIND_CELL squares) with points behind its face.
+    A partition's other face fills it all over; an opening's reveal is a ring round the
+    hole, so even a wide window's sill along most of the wall fills little of its area."""
+    nu, nz = max(1, int(length / BEHIND_CELL)), max(1, int(height / BEHIND_CELL))
+    return float(_image(s, z, nu, nz, BEHIND_CELL).mean())
 
 
 def densities(s, z, box) -> tuple[float, float]:

@@ -390,6 +390,23 @@ def test_a_window_in_a_sparsely_scanned_wall_is_found_from_its_reveal():
     assert reveal_windows(face_points(PointGrid(np.r_[xyz, other]), wall), wall) == []
 
 
+def test_a_wide_windows_reveal_is_not_taken_for_a_partitions_other_face():
+    """A 2.6 m window in a 3.8 m wall: its sill and head run behind the face along two
+    thirds of the wall, but they fill only a ring of its area; a partition's other face
+    fills all of it."""
+    from model_runtime.refine.grid import PointGrid
+    from model_runtime.refine.holes import face_points, reveal_windows
+    rng = np.random.default_rng(8)
+    x0, x1, z0, z1 = 0.2, 2.8, 0.9, 1.8
+    face = _face(rng, (0, 0), (3.8, 0), 0.0, 2.4, step=0.04, holes=[(x0, x1, z0, z1)])
+    xyz = np.r_[face, _window_reveal(rng, x0, x1, z0, z1, depth=0.24, step=0.02)]
+    wall = Wall(0, (0.0, 0.0, 0.0), (3.8, 0.0, 0.0), 2.4)
+    (s0, s1, b0, b1), = reveal_windows(face_points(PointGrid(xyz), wall), wall)
+    assert (s0, s1, b0, b1) == pytest.approx((x0, x1, z0, z1), abs=0.03)
+    other = _face(rng, (0, -0.15), (3.8, -0.15), 0.0, 2.4, step=0.05)
+    assert reveal_windows(face_points(PointGrid(np.r_[xyz, other]), wall), wall) == []
+
+
 def test_a_reveal_window_is_as_wide_as_its_reveal_not_its_bins():
     """A few stray points behind the face beside a jamb (noise, a curtain) join the
     reveal's 5 cm bins: the window is still read from the reveal's own extent, so the
