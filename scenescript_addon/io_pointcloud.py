@@ -24,6 +24,7 @@ from model_runtime import language
 
 NODE_GROUP = "SceneScript Points"
 MODIFIER = "SceneScript Points"
+UP_PROPERTY = "scenescript_up"  # custom property: the axis the file's format defines as up ("z"), where it does
 COLOR_ATTRIBUTE = "Col"
 MATERIAL_COLOURED = "SceneScript Points"
 MATERIAL_PLAIN = "SceneScript Points (no colour)"
@@ -126,6 +127,8 @@ def cloud_object(context, cloud, name: str, radius: float):
     mod.node_group = points_node_group()
     mod[_input_id(mod.node_group, "Material")] = points_material(cloud.colors is not None)
     set_point_radius(obj, radius)
+    if cloud.up:  # the file's format says which axis is vertical; Reconstruct reads it from here
+        obj[UP_PROPERTY] = cloud.up
     (context.collection or context.scene.collection).objects.link(obj)
     return obj
 

@@ -34,7 +34,7 @@ from bpy.types import Operator, PropertyGroup
 from model_runtime import language, predict
 from model_runtime.refine import RefineOptions, refine_scene
 
-from . import build, preferences, readback
+from . import build, io_pointcloud, preferences, readback
 
 TIMER_SECONDS = 0.1
 MAX_REPORTED_WARNINGS = 5
@@ -126,6 +126,16 @@ def find_cloud(context):
     return None
 
 
+def cloud_up(obj) -> str:
+    """The up axis to reconstruct with: the one the file's format defines (recorded on the
+    object at import), while the object still stands as imported (its z still points up);
+    else "auto", estimated from the points."""
+    up = obj.get(io_pointcloud.UP_PROPERTY)
+    z_column = np.array(obj.matrix_world, np.float64)[:3, 2]
+    upright = z_column[2] > 0 and np.linalg.norm(z_column[:2]) < 1e-3 * np.linalg.norm(z_column)
+    return str(up) if up == "z" and upright else "auto"
+
+
 def cloud_points(obj) -> np.ndarray:
     """(N, 3) float32 world-space positions of the object's vertices (its transform applied)."""
     if obj.mode == "EDIT":
@@ -169,9 +179,9 @@ class Job:
     ("done", (scene, info)), ("error", one-line reason) or ("cancelled", None)."""
 
     def __init__(self, points: np.ndarray, *, name: str, weights: Path, backend: str, refine: bool = True,
-                 method: str = predict.DEFAULT_METHOD):
+                 method: str = predict.DEFAULT_METHOD, up: str = "auto"):
         self.points, self.name, self.weights, self.backend = points, name, Path(weights), backend
-        self.refine, self.method = refine, method
+        self.refine, self.method, self.up = refine, method, up
         self.messages: queue.Queue = queue.Queue()
         self._stop = threading.Event()
         self._thread: threading.Thread | None = None
@@ -193,7 +203,7 @@ class Job:
                 self.progress(0.0, "loading the weights")
                 model = load_backend(self.weights, self.backend)
             scene, info = predict.predict_scan(self.points, weights=model, progress=self.progress,
-                                               refine=self.refine, method=self.method)
+                                               refine=self.refine, method=self.method, up=self.up)
         except predict.Cancelled:
             self.messages.put(("cancelled", None))
         except (ValueError, OSError, MemoryError) as exc:  # weights or scan the network cannot use
@@ -327,7 +337,7 @@ class SCENESCRIPT_OT_reconstruct(Operator):
     def _new_job(self, context) -> Job:
         cloud, settings = find_cloud(context), context.scene.scenescript_reconstruct
         return Job(cloud_points(cloud), name=cloud.name, weights=weights_path(context), backend=backend_name(context),
-                   refine=settings.refine, method=settings.method)
+                   refine=settings.refine, method=settings.method, up=cloud_up(cloud))
 
     def execute(self, context):
         """The whole reconstruction, synchronously (scripts, background mode)."""

@@ -38,7 +38,7 @@ def cloud_from_aria_table(source, names, rows, notes, *, max_inv_dist_std=MAX_IN
         notes.append(f"{uncertain} points above inv_dist_std {max_inv_dist_std} or dist_std {max_dist_std} dropped")
     xyz = np.stack([x[keep], y[keep], z[keep]], axis=1)
     confidence = 1.0 / (1.0 + std[keep] / 0.01)
-    return make_cloud(source, xyz, None, confidence, notes)
+    return make_cloud(source, xyz, None, confidence, notes, up="z")  # MPS's world frame is gravity-aligned
 
 
 def read_csv(path, *, max_inv_dist_std=MAX_INV_DIST_STD, max_dist_std=MAX_DIST_STD, **options) -> PointCloud:

@@ -30,13 +30,16 @@ class CloudReadError(ValueError):
 @dataclass
 class PointCloud:
     """xyz (N,3) float32 in metres; colors (N,3) float32 in [0,1] or None;
-    confidence (N,) float32 (higher is better) or None; warnings about what was dropped."""
+    confidence (N,) float32 (higher is better) or None; warnings about what was dropped;
+    up: the axis the file's format defines as vertical ("z": Aria's gravity-aligned world
+    frame, LAS elevations), or "" where the format does not say and the frame is estimated."""
 
     xyz: np.ndarray
     colors: np.ndarray | None = None
     confidence: np.ndarray | None = None
     warnings: list[str] = field(default_factory=list)
     source: str = ""
+    up: str = ""
 
     def __len__(self) -> int:
         return len(self.xyz)
@@ -49,6 +52,7 @@ class PointCloud:
             confidence=None if self.confidence is None else self.confidence[keep],
             warnings=list(self.warnings),
             source=self.source,
+            up=self.up,
         )
 
     def transformed(self, matrix: np.ndarray) -> PointCloud:
@@ -75,7 +79,7 @@ def normalise_colors(colors: np.ndarray) -> np.ndarray:
     return out
 
 
-def make_cloud(source, xyz, colors=None, confidence=None, warnings=None) -> PointCloud:
+def make_cloud(source, xyz, colors=None, confidence=None, warnings=None, up: str = "") -> PointCloud:
     """Finish a reader's arrays into a PointCloud: float32, finite rows only, never empty."""
     warnings = list(warnings or [])
     xyz = np.asarray(xyz)
@@ -102,7 +106,7 @@ def make_cloud(source, xyz, colors=None, confidence=None, warnings=None) -> Poin
         xyz = xyz[valid]
         colors = None if colors is None else colors[valid]
         confidence = None if confidence is None else confidence[valid]
-    return PointCloud(xyz=xyz, colors=colors, confidence=confidence, warnings=warnings, source=str(source))
+    return PointCloud(xyz=xyz, colors=colors, confidence=confidence, warnings=warnings, source=str(source), up=up)
 
 
 def parse_count(source, text: str, what: str, limit: int | None = None) -> int:

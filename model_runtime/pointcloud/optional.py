@@ -28,7 +28,7 @@ def read_las(path, **options) -> PointCloud:
     if {"red", "green", "blue"} <= names:
         colors = np.stack([np.asarray(las.red), np.asarray(las.green), np.asarray(las.blue)], axis=1)
         colors = colors.astype(np.float32) / (65535.0 if colors.max(initial=0) > 255 else 255.0)
-    return make_cloud(path, xyz, colors)
+    return make_cloud(path, xyz, colors, up="z")  # LAS's z is elevation, by the format's definition
 
 
 def read_e57(path, **options) -> PointCloud:

@@ -105,6 +105,8 @@ def preprocess(cloud, *, voxel_size: float = VOXEL_SIZE, remove_outliers: bool =
         if not keep.all():
             notes.append(f"{int(np.count_nonzero(~keep))} statistical outliers removed")
             cloud = cloud.subset(keep)
+    if up == "auto" and cloud.up:  # the format says which axis is vertical: no guess from the extents
+        up = cloud.up
     frame = estimate_frame(cloud.xyz, up=up) if canonical else None
     to_canonical = frame.to_canonical if frame else np.eye(4)
     moved = cloud.transformed(to_canonical) if frame else cloud

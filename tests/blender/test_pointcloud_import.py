@@ -130,6 +130,27 @@ def test_real_aria_semidense_points_with_confidence(empty_scene, capfd):
         assert warning in out
 
 
+def test_the_formats_up_axis_goes_to_reconstruct_while_the_cloud_stands(empty_scene, coloured_ply):
+    """An Aria file's z is up by its format: Reconstruct uses it instead of guessing from
+    the extents — until the artist turns the object over, when the points decide again.
+    A PLY says nothing of its up axis."""
+    from scenescript_addon.reconstruct import cloud_up
+
+    assert import_cloud(ARIA) == {"FINISHED"}
+    obj = bpy.context.scene.scenescript.point_cloud
+    assert obj["scenescript_up"] == "z" and cloud_up(obj) == "z"
+    obj.rotation_euler = (0.0, 0.0, 0.7)  # turned about z: still standing
+    obj.location = (3.0, -2.0, 1.0)
+    bpy.context.view_layer.update()
+    assert cloud_up(obj) == "z"
+    obj.rotation_euler = (1.5708, 0.0, 0.0)  # laid on its side
+    bpy.context.view_layer.update()
+    assert cloud_up(obj) == "auto"
+    assert import_cloud(coloured_ply[0]) == {"FINISHED"}
+    ply = bpy.context.scene.scenescript.point_cloud
+    assert "scenescript_up" not in ply and cloud_up(ply) == "auto"
+
+
 def test_nan_rows_are_dropped_with_a_warning(empty_scene, tmp_path, capfd):
     path = tmp_path / "holes.xyz"
     path.write_text("0 0 0\n1 nan 1\n2 2 2\ninf 3 3\n4 4 4\n")

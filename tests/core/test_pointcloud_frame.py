@@ -132,3 +132,24 @@ def test_numpy_knn_matches_kdtree_and_finds_outliers():
     np.testing.assert_allclose(_knn_grid(xyz, 8), knn_distances(xyz, 8), atol=1e-12)
     keep = statistical_inliers(xyz, k=8, std_ratio=2.0)
     assert not keep[6000:].any() and keep[:6000].mean() > 0.95
+
+
+def test_the_formats_up_axis_beats_the_guess_from_extents(tmp_path):
+    """A tall narrow room (2.7 m deep, 3.4 m high) read from a format that defines z as
+    up (Aria's gravity-aligned semi-dense points): its extents alone would make y the
+    up axis, and the whole room would be read lying on its side."""
+    from model_runtime.pointcloud import read_cloud
+    from model_runtime.pointcloud.writers import write_semidense_csv
+
+    rng = np.random.default_rng(5)
+    xyz = room_cloud(rng, size=(5.0, 2.7), height=3.4)
+    xyz = xyz[np.abs(xyz - xyz.mean(0)).max(1) < 10]  # the wild returns would make no extent plausible
+    assert estimate_frame(xyz).up == "y"  # the guess from extents alone
+    path = write_semidense_csv(tmp_path / "tall.csv.gz", xyz, np.full(len(xyz), 1e-4), np.full(len(xyz), 1e-3))
+    cloud = read_cloud(path)
+    assert cloud.up == "z" and cloud.subset(np.arange(10)).up == "z"
+    prepared = preprocess(cloud)
+    assert prepared.frame.up == "z"
+    assert abs(np.median(prepared.cloud.xyz[:, 2])) < 1.7  # standing: half the points below mid-height
+    assert preprocess(cloud, up="y").frame.up == "y"  # an explicit choice still wins
+    assert preprocess(xyz).frame.up == "y"  # a bare array says nothing of its format

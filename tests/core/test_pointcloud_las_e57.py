@@ -29,6 +29,7 @@ def test_las_with_colours_reads_back(tmp_path):
     assert len(cloud) == len(xyz)
     assert np.allclose(cloud.xyz, xyz, atol=1e-3)
     assert np.allclose(cloud.colors, rgb / 255.0, atol=1e-3)
+    assert cloud.up == "z"  # LAS's z is elevation: the frame takes it as up, whatever the extents say
 
 
 def test_e57_reads_back(tmp_path):
