@@ -33,6 +33,7 @@ DOOR_WIDTH = (0.6, 2.0)  # m
 DOOR_TALLEST = 2.3  # m: a hole from the floor that is taller is a French window (doors are of a standard height)
 WINDOW_WIDTH = (0.35, 3.0)  # m
 WINDOW_MIN_HEIGHT = 0.35  # m
+SPAN_AGREE = 0.75  # a window's sill and head: where this share of its columns' gaps start and end, at least
 NARROW_SLACK = 2.0  # cells: a run of empty columns falls short of its hole by up to a cell each side (edge cells hold the frame)
 SLACK_MIN_POINTS = 1.0  # expected points per cell, at least, for the slack: sparser, a cell is empty by chance
 FRAMED = 0.4  # share of the ring of cells around a window's hole that must have points
@@ -133,8 +134,10 @@ def image_holes(face: Face, wall: Wall) -> list[tuple[str, Box]]:
         width = (k1 - k0) * cell
         if not WINDOW_WIDTH[0] <= width + slack and width <= WINDOW_WIDTH[1]:
             continue
-        z0 = median(spans[k][0] for k in range(k0, k1)) * cell
-        z1 = median(spans[k][1] for k in range(k0, k1)) * cell
+        # The rows most of the run's columns agree are open: a patch the scan missed above
+        # or below part of a window lengthens only some columns' gaps.
+        z0 = _quantile([spans[k][0] for k in range(k0, k1)], SPAN_AGREE) * cell
+        z1 = _quantile([spans[k][1] for k in range(k0, k1)], 1 - SPAN_AGREE) * cell
         i0, i1 = int(z0 / cell), max(int(z1 / cell), int(z0 / cell) + 1)
         k0, k1 = _widened(occupied, k0, k1, i0, i1)
         if (k1 - k0) * cell > WINDOW_WIDTH[1]:
@@ -144,6 +147,16 @@ def image_holes(face: Face, wall: Wall) -> list[tuple[str, Box]]:
                 and (_revealed(s, z, d, *box) or _square_cut(s[on], z[on], *box)):
             holes.append(("window", box))
     return holes
+
+
+def _quantile(values: list, q: float) -> float:
+    """The q-quantile of a few numbers, interpolated as numpy's is (the median at 0.5);
+    plain Python, for the reason `_longest_gap` gives."""
+    ordered = sorted(values)
+    at = q * (len(ordered) - 1)
+    lo = int(at)
+    hi = min(lo + 1, len(ordered) - 1)
+    return float(ordered[lo] + (at - lo) * (ordered[hi] - ordered[lo]))
 
 
 def _widened(occupied: np.ndarray, k0: int, k1: int, i0: int, i1: int) -> tuple[int, int]:

@@ -407,6 +407,26 @@ def test_a_wide_windows_reveal_is_not_taken_for_a_partitions_other_face():
     assert reveal_windows(face_points(PointGrid(np.r_[xyz, other]), wall), wall) == []
 
 
+def test_a_patch_the_scan_missed_above_part_of_a_window_does_not_raise_its_head(monkeypatch):
+    """Over 60 % of a window's width the wall above its head was not scanned either: the
+    columns there are open up to the ceiling, but the head is where most columns' gaps
+    end, and the hole is still one window with its reveal round it."""
+    from model_runtime.refine import holes
+    from model_runtime.refine.grid import PointGrid
+    rng = np.random.default_rng(9)
+    x0, x1, z0, z1 = 1.0, 2.0, 1.0, 1.7
+    face = _face(rng, (0, 0), (3.5, 0), 0.0, 2.5, step=0.04, holes=[(x0, x1, z0, z1), (x0 - 0.1, x0 + 0.6, z1, 2.5)])
+    reveal = _window_reveal(rng, x0, x1, z0, z1)
+    xyz = np.r_[face, reveal[reveal[:, 1] < -0.04]]  # its front edge missed with the patch: the gaps run on
+    wall = Wall(0, (0.0, 0.0, 0.0), (3.5, 0.0, 0.0), 2.5)
+    face_points = holes.face_points(PointGrid(xyz), wall)
+    (kind, (s0, s1, b0, b1)), = holes.image_holes(face_points, wall)
+    assert kind == "window" and b1 == pytest.approx(z1, abs=0.1) and b0 == pytest.approx(z0, abs=0.1)
+    monkeypatch.setattr(holes, "SPAN_AGREE", 0.5)  # the median column's gap: the head at the ceiling
+    (_, (_, _, _, median_head)), = holes.image_holes(face_points, wall)
+    assert median_head > 2.3
+
+
 def test_a_reveal_window_is_as_wide_as_its_reveal_not_its_bins():
     """A few stray points behind the face beside a jamb (noise, a curtain) join the
     reveal's 5 cm bins: the window is still read from the reveal's own extent, so the
