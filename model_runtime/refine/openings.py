@@ -33,6 +33,9 @@ REVEAL_SURFACE_SPREAD = 0.3  # share of the hole's width (for a jamb, of its mid
 SILL_ABOVE_FLOOR = 0.15  # m: a reveal's surface this far above the floor at a hole's bottom is a sill
 LEVEL_REACH = 0.3  # m: how far from a guessed opening's bottom and top its sill and head may be read
 REVEAL_SIDE_REACH = 0.15  # m: how far from the face's edge a jamb may be
+JAMB_BAND = 0.04  # m: a door's jamb points lie this close to its edge
+BEYOND_FLOOR = 0.08  # m: points this close above the floor beyond a doorway are the next room's floor
+BEYOND_MIN = 6  # points of that floor
 
 
 @dataclass
@@ -158,11 +161,27 @@ def fit_opening(grid: PointGrid, opening: Opening, wall: Wall, behind: Wall | No
     on_faces = np.logical_or.reduce(faces)
     emptiness = _emptiness(s[on_faces], z[on_faces], left, right, bottom, top, bin_s)
     mid = (left + right) / 2
-    across = far / 2 if behind is not None else 0.0  # an interior door is written between its walls
+    if behind is not None:
+        across = far / 2  # an interior door is written between its walls
+    else:
+        across = -_depth_to_a_room_beyond(s, d, z, left, right, base) / 2 if is_door else 0.0
     xy = a + mid * u + across * n
     refined = replace(opening, position=(float(xy[0]), float(xy[1]), float((bottom + top) / 2)),
                       width=float(right - left), height=float(top - bottom))
     return OpeningFit(refined, found, emptiness, sill_seen)
+
+
+def _depth_to_a_room_beyond(s, d, z, left: float, right: float, base: float) -> float:
+    """How deep the wall is at a door whose wall behind was not found, where a room lies
+    beyond it: the depth its jambs reach through the wall, if the floor beyond them is
+    seen through the doorway; else 0 (an outside door is written on the room's face).
+    The dataset writes a door between two rooms on the partition's centre line."""
+    jamb = behind_face(d) & (z > base + 0.1) & ((np.abs(s - left) < JAMB_BAND) | (np.abs(s - right) < JAMB_BAND))
+    if np.count_nonzero(jamb) < REVEAL_SURFACE_POINTS:
+        return 0.0
+    depth = float(np.quantile(-d[jamb], 0.95))
+    beyond = (z < base + BEYOND_FLOOR) & (d < -depth - FACE_BAND) & (d > -depth - 1.0) & (s > left) & (s < right)
+    return depth if np.count_nonzero(beyond) >= BEYOND_MIN else 0.0
 
 
 def _surfaces(values: np.ndarray, across: np.ndarray, lo: float, hi: float) -> list[float]:

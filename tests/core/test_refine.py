@@ -149,6 +149,27 @@ def test_a_doors_jambs_are_read_from_its_reveal_where_an_open_leaf_narrows_its_h
     assert door.height == pytest.approx(2.1, abs=0.03) and fit.edges_found >= 3 and not fit.sill_seen
 
 
+def test_a_door_whose_far_wall_was_not_found_is_written_on_the_centre_line_where_a_room_lies_beyond():
+    """The dataset writes a door between two rooms on its partition's centre line. Where
+    the partition's far face is no wall of the scene, the jambs through the wall give its
+    depth, and the next room's floor seen through the doorway says it is a partition;
+    with nothing beyond (an outside door), the door stays on the room's face."""
+    from model_runtime.refine.holes import face_density, face_points
+    from model_runtime.refine.openings import fit_opening
+    rng = np.random.default_rng(8)
+    xyz, walls = _box_room(rng, door=(1.5, 2.4, -1.0, 2.1))
+    dz, dd = (g.ravel() for g in np.meshgrid(np.arange(0.0, 2.1, 0.03), np.arange(0.04, 0.2, 0.03)))
+    jambs = np.r_[np.c_[np.full(len(dz), 1.5), -dd - 0.01, dz], np.c_[np.full(len(dz), 2.4), -dd - 0.01, dz]]
+    gx, gy = (g.ravel() for g in np.meshgrid(np.arange(0.0, 4.0, 0.04), np.arange(-1.5, -0.2, 0.04)))
+    next_floor = np.c_[gx, gy, np.zeros(len(gx))]  # the room beyond, from 0.2 m behind the face
+    predicted = Door(1000, 0, -1, (1.95, 0.0, 1.0), 0.8, 2.0)
+    for extra, depth in ((next_floor, -0.1), (np.zeros((0, 3)), 0.0)):
+        grid = PointGrid(np.r_[xyz, jambs, extra] + rng.normal(0, 0.003, (len(xyz) + len(jambs) + len(extra), 3)))
+        door = fit_opening(grid, predicted, walls[0], None, face_density(face_points(grid, walls[0]), walls[0])).opening
+        assert door.position[1] == pytest.approx(depth, abs=0.015)
+        assert door.width == pytest.approx(0.9, abs=0.02) and door.position[0] == pytest.approx(1.95, abs=0.01)
+
+
 def test_refinement_brings_perturbed_ground_truth_close_on_a_synthetic_scene():
     synth = generate_scene(1_500_200)
     rng = np.random.default_rng(2)
