@@ -192,7 +192,8 @@ def add_arguments(parser) -> None:
     parser.add_argument("--backend", choices=BACKENDS, default="numpy")
     parser.add_argument("--weights", type=Path, default=None, help=f"an .npz of weights (default {DEFAULT_WEIGHTS})")
     parser.add_argument("--max-len", type=int, default=None, help="most decoder steps (default: the model's)")
-    parser.add_argument("--up", default="auto", help="the scan's up axis: auto, z, y, x, -z, -y, -x")
+    parser.add_argument("--up", default="auto", help="the scan's up axis: auto (the format's own where it defines one — Aria, LAS: z — else guessed "
+                        "from the extents), z, y, x, -z, -y, -x")
     parser.add_argument("--method", choices=METHODS, default=DEFAULT_METHOD,
                         help=f"network, geometric (from the points alone, no weights) or hybrid (default {DEFAULT_METHOD})")
     parser.add_argument("--no-refine", dest="refine", action="store_false",

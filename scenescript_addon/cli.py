@@ -86,7 +86,8 @@ def build_parser() -> argparse.ArgumentParser:
                                      help="the network's implementation (default: numpy)")
     reconstruct_command.add_argument("--weights", metavar="W.npz",
                                      help=f"trained weights (default: {predict.DEFAULT_WEIGHTS.name}, shipped)")
-    reconstruct_command.add_argument("--up", default="auto", help="the scans' up axis: auto, z, y, x, -z, -y, -x")
+    reconstruct_command.add_argument("--up", default="auto", help="the scans' up axis: auto (the format's own where it "
+                                     "defines one — Aria, LAS: z — else guessed from the extents), z, y, x, -z, -y, -x")
     reconstruct_command.add_argument("--no-refine", dest="refine", action="store_false",
                                      help="keep the network's geometry as it is, not fitted to the scan's points")
     add_reader_arguments(reconstruct_command)

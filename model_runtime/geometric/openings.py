@@ -11,7 +11,8 @@ have their windows in outside walls, and a hole through both faces of a partitio
 that is no door is more often a stretch of both the scan missed. Of two that overlap,
 a window whose reveal shows its sill stands first (no door has one), then a door,
 then the better fit — so an opening seen from both faces of a partition is one
-opening, fitted from the face that shows it best. numpy only.
+opening, fitted from the face that shows it best. (In a partition the sill does not
+put a window first: there a door is the likelier opening.) numpy only.
 """
 
 from __future__ import annotations
@@ -70,10 +71,13 @@ def find_openings(scene: Scene, xyz: np.ndarray) -> Scene:
             continue
         if isinstance(sized, Window) and partition[wall.id] and sure < PARTITION_WINDOW:
             continue
-        rank = 0 if isinstance(sized, Window) and fit.sill_seen else (1 if isinstance(sized, Door) else 2)
+        # A window with its sill seen stands first (no door has one) — in an outside wall: in a
+        # partition a door is the likelier opening, and what looks like a sill above it a head.
+        sill_first = isinstance(sized, Window) and fit.sill_seen and not partition[wall.id]
+        rank = 0 if sill_first else (1 if isinstance(sized, Door) else 2)
         openings.append((rank, with_confidence(sized, sure)))
     kept: list = []
-    # Of two that overlap, a window whose sill the reveal shows (no door has one), then a
+    # Of two that overlap, a window in an outside wall whose sill the reveal shows, then a
     # door (a hole from the floor is the surer sign than a window's), else the surer fit.
     for _, o in sorted(openings, key=lambda ro: (ro[0], -float(ro[1].extra.get("confidence", 0)))):
         if _twin(o, kept, walls) is None and not geometry.check_openings(
