@@ -64,7 +64,7 @@ def find_openings(scene: Scene, xyz: np.ndarray) -> Scene:
             continue
         behind = walls.get(attached.wall1_id) if isinstance(attached, Door) else None
         wall = walls[attached.wall0_id]
-        fit = fit_opening(grid, attached, wall, behind, density[wall.id], level_reach=SEARCH)
+        fit = fit_opening(grid, attached, wall, behind, density[wall.id], level_reach=SEARCH, room_on_left=True)
         sized = _as_sized(fit.opening, wall, behind)
         sure = 0.25 * fit.edges_found * fit.emptiness
         if fit.edges_found < 3 or sized is None:

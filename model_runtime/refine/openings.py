@@ -71,9 +71,13 @@ def wall_axes(wall: Wall):
 
 
 def fit_opening(grid: PointGrid, opening: Opening, wall: Wall, behind: Wall | None, density: float,
-                level_reach: float = LEVEL_REACH) -> OpeningFit:
+                level_reach: float = LEVEL_REACH, room_on_left: bool = False) -> OpeningFit:
     """`wall` and `behind` (a door's second wall, or None) are the refined walls; `density`
-    the wall's points per square metre. `level_reach`: how far from the opening's bottom
+    the wall's points per square metre. `room_on_left`: the wall is known to face its room
+    on its left (the geometric method's walls run counter-clockwise round their rooms; a
+    network's may run either way, and an open door leaf in the room then reads as a jamb),
+    so a door with no wall behind may move onto the centre line of a partition
+    (`_depth_to_a_room_beyond`). `level_reach`: how far from the opening's bottom
     and top its reveal's sill and head are looked for — as far as the edges themselves
     (SEARCH) for the geometric method's holes, each outlined by its own reveal; less for
     the refinement of a layout, whose openings a reveal nearby misleads (measured: the
@@ -164,7 +168,7 @@ def fit_opening(grid: PointGrid, opening: Opening, wall: Wall, behind: Wall | No
     if behind is not None:
         across = far / 2  # an interior door is written between its walls
     else:
-        across = -_depth_to_a_room_beyond(s, d, z, left, right, base) / 2 if is_door else 0.0
+        across = -_depth_to_a_room_beyond(s, d, z, left, right, base) / 2 if is_door and room_on_left else 0.0
     xy = a + mid * u + across * n
     refined = replace(opening, position=(float(xy[0]), float(xy[1]), float((bottom + top) / 2)),
                       width=float(right - left), height=float(top - bottom))

@@ -165,8 +165,11 @@ def test_a_door_whose_far_wall_was_not_found_is_written_on_the_centre_line_where
     predicted = Door(1000, 0, -1, (1.95, 0.0, 1.0), 0.8, 2.0)
     for extra, depth in ((next_floor, -0.1), (np.zeros((0, 3)), 0.0)):
         grid = PointGrid(np.r_[xyz, jambs, extra] + rng.normal(0, 0.003, (len(xyz) + len(jambs) + len(extra), 3)))
-        door = fit_opening(grid, predicted, walls[0], None, face_density(face_points(grid, walls[0]), walls[0])).opening
+        density = face_density(face_points(grid, walls[0]), walls[0])
+        door = fit_opening(grid, predicted, walls[0], None, density, room_on_left=True).opening
         assert door.position[1] == pytest.approx(depth, abs=0.015)
+        unsure = fit_opening(grid, predicted, walls[0], None, density).opening  # a network's wall may run either way
+        assert unsure.position[1] == pytest.approx(0.0, abs=0.015)
         assert door.width == pytest.approx(0.9, abs=0.02) and door.position[0] == pytest.approx(1.95, abs=0.01)
 
 
