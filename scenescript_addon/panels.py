@@ -47,6 +47,7 @@ class SCENESCRIPT_PT_pointcloud(_SceneScriptPanel, Panel):
         toggle = row.row(align=True)
         toggle.active = refine_applies(reconstruct.method)  # greyed where it changes nothing
         toggle.prop(reconstruct, "refine", toggle=True)  # fit the prediction to the points
+        layout.prop(reconstruct, "up", text="")  # Auto reads the file's own axis, else guesses it
 
 
 class SCENESCRIPT_PT_script(_SceneScriptPanel, Panel):

@@ -69,6 +69,19 @@ METHOD_ITEMS = [
 ]
 
 
+# The identifiers are predict_scan's `up` values, passed on as they are.
+UP_ITEMS = [
+    ("auto", "Up: Auto", "The file's own up axis where its format defines one (Aria, LAS: z), "
+                         "else the axis whose extent a storey can have"),
+    ("z", "Up: Z", "The cloud's z (as it stands in the scene) points up"),
+    ("y", "Up: Y", "The cloud's y points up (a y-up export not turned on import)"),
+    ("x", "Up: X", "The cloud's x points up"),
+    ("-z", "Up: −Z", "The cloud is upside down: its −z points up"),
+    ("-y", "Up: −Y", "The cloud's −y points up"),
+    ("-x", "Up: −X", "The cloud's −x points up"),
+]
+
+
 class SCENESCRIPT_PG_reconstruct(PropertyGroup):
     method: EnumProperty(name="Method", items=METHOD_ITEMS, default=predict.DEFAULT_METHOD,
                          description="Who writes the scene script: the network, the points alone, or both")
@@ -77,6 +90,8 @@ class SCENESCRIPT_PG_reconstruct(PropertyGroup):
     weights: StringProperty(name="Weights", subtype="FILE_PATH", default="",
                             description="An .npz of trained weights; empty: the add-on's preference, "
                                         "else the weights shipped with the add-on")
+    up: EnumProperty(name="Up", items=UP_ITEMS, default="auto",
+                     description="Which axis of the cloud points up, for the floor, ceiling and walls")
     refine: BoolProperty(name="Refine", default=True,
                          description="Fit the network's walls, doors and windows to the scan's points "
                                      "and score each one's confidence (Network only: Geometric is made from "
@@ -126,10 +141,12 @@ def find_cloud(context):
     return None
 
 
-def cloud_up(obj) -> str:
-    """The up axis to reconstruct with: the one the file's format defines (recorded on the
-    object at import), while the object still stands as imported (its z still points up);
-    else "auto", estimated from the points."""
+def cloud_up(obj, choice: str = "auto") -> str:
+    """The up axis to reconstruct with: the artist's `choice` where they made one; else the
+    one the file's format defines (recorded on the object at import), while the object
+    still stands as imported (its z still points up); else "auto", estimated from the points."""
+    if choice != "auto":
+        return choice
     up = obj.get(io_pointcloud.UP_PROPERTY)
     z_column = np.array(obj.matrix_world, np.float64)[:3, 2]
     upright = z_column[2] > 0 and np.linalg.norm(z_column[:2]) < 1e-3 * np.linalg.norm(z_column)
@@ -337,7 +354,7 @@ class SCENESCRIPT_OT_reconstruct(Operator):
     def _new_job(self, context) -> Job:
         cloud, settings = find_cloud(context), context.scene.scenescript_reconstruct
         return Job(cloud_points(cloud), name=cloud.name, weights=weights_path(context), backend=backend_name(context),
-                   refine=settings.refine, method=settings.method, up=cloud_up(cloud))
+                   refine=settings.refine, method=settings.method, up=cloud_up(cloud, settings.up))
 
     def execute(self, context):
         """The whole reconstruction, synchronously (scripts, background mode)."""

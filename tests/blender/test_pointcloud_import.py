@@ -146,6 +146,7 @@ def test_the_formats_up_axis_goes_to_reconstruct_while_the_cloud_stands(empty_sc
     obj.rotation_euler = (1.5708, 0.0, 0.0)  # laid on its side
     bpy.context.view_layer.update()
     assert cloud_up(obj) == "auto"
+    assert cloud_up(obj, "y") == "y"  # the artist's choice in the panel stands over both
     assert import_cloud(coloured_ply[0]) == {"FINISHED"}
     ply = bpy.context.scene.scenescript.point_cloud
     assert "scenescript_up" not in ply and cloud_up(ply) == "auto"

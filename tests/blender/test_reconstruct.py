@@ -240,6 +240,23 @@ def test_geometric_builds_the_room_without_any_weights(addon, synth_cloud, files
     assert "Reconstructed 'flat' (Geometric: " in out and "from the points alone" in out, out
 
 
+def test_the_panels_up_axis_is_passed_on(addon, synth_cloud, files):
+    """A cloud that stands on its side in the scene (its y up): with Up: Y the room is
+    read standing, as predict_scan reads those points with up="y"."""
+    synth_cloud.rotation_euler = (-1.5708, 0.0, 0.0)  # the flat's up (its z) now points along the scene's +y
+    bpy.context.view_layer.update()
+    settings = bpy.context.scene.scenescript_reconstruct
+    settings.method, settings.up = "geometric", "y"
+    assert reconstruct(files / "missing.npz") == {"FINISHED"}
+    script = language.parse(bpy.data.texts["flat.txt"].as_string())
+    expected, _ = predict.predict_scan(addon.reconstruct.cloud_points(synth_cloud), weights=None, method="geometric",
+                                       up="y")
+    assert script.walls and language.format(script) == language.format(expected)
+    upright, _ = predict.predict_scan(addon.reconstruct.cloud_points(synth_cloud), weights=None, method="geometric",
+                                      up="z")
+    assert language.format(upright) != language.format(expected)  # the choice mattered
+
+
 def test_hybrid_builds_the_scene_it_chose_and_says_which(addon, synth_cloud, files, capfd):
     bpy.context.scene.scenescript_reconstruct.method = "hybrid"
     assert reconstruct(files / "walls.npz") == {"FINISHED"}
@@ -295,6 +312,7 @@ def test_the_panel_draws_the_method_and_greys_what_it_does_not_use(addon, cloud,
     assert ("prop", "method", True) in drawn and ("operator", "scenescript.reconstruct") in drawn
     assert ("prop", "weights", weights_active) in drawn and ("prop", "backend", weights_active) in drawn
     assert ("prop", "refine", refine_active) in drawn
+    assert ("prop", "up", True) in drawn
 
 
 def test_the_command_line_takes_a_method(addon):
