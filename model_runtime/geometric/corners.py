@@ -9,8 +9,9 @@ furniture does not:
     a square corner whose two walls have no points for the last stretch before it, or
     a staircase (convex, concave, convex) whose two middle walls have none, taken as
     the square corner its outer walls would meet in,
-    ──▶ the points inside that corner, away from both walls, fitted by one line
-    ──▶ if they lie on it from wall to wall, the corner is cut along that line.
+    ──▶ the strongest few lines through the points inside that corner, away from both
+        walls, nearest the corner first (furniture stands inside the cut, not beyond it)
+    ──▶ the first whose points lie on it from wall to wall cuts the corner.
 
 Works on the room loops in the frame where both wall families are axis-aligned
 (`directions.to_oblique`), before walls are made of them; the refinement then fits the
@@ -35,6 +36,8 @@ SPAN = 0.6  # share of the cut's length (in SPAN_BIN bins) that its points must 
 SPAN_BIN = 0.1  # m
 DIAGONAL_ANGLES = (16.0, 74.0)  # degrees from a wall's normal: the directions a cut may take
 DIAGONAL_STEP = 2.0  # degrees
+TOP_LINES = 4  # the strongest diagonal lines tried, nearest the corner first…
+SAME_LINE = 0.3  # …each counted once: a vote with this share of its points on a stronger one is that line
 
 
 def _coverage(top: np.ndarray, p: np.ndarray, q: np.ndarray) -> float:
@@ -73,7 +76,18 @@ def _cut(top: np.ndarray, before: np.ndarray, corner: np.ndarray, after: np.ndar
     pts = np.c_[back[inside], into[inside]]
     if len(pts) < MIN_POINTS:
         return None
-    inliers = _strongest_diagonal(pts)
+    # The strongest lines, nearest the corner first: the wall bounds the room, and a cabinet set
+    # square to the cut stands inside it, its top's edges often holding more points than the wall.
+    for inliers in _diagonal_lines(pts):
+        cut = _fitted_cut(top, pts, inliers, corner, ua, ub, max_a, max_b)
+        if cut is not None:
+            return cut
+    return None
+
+
+def _fitted_cut(top, pts, inliers, corner, ua, ub, max_a: float, max_b: float):
+    """The cut along the line through `inliers` (total least squares, refitted on the points
+    near it) where it runs from wall to wall with points along it, the walls empty beyond."""
     for _ in range(4):  # total least squares on the points near the line, and again
         if np.count_nonzero(inliers) < MIN_POINTS:
             return None
@@ -102,23 +116,31 @@ def _cut(top: np.ndarray, before: np.ndarray, corner: np.ndarray, after: np.ndar
     return start, end
 
 
-def _strongest_diagonal(pts: np.ndarray) -> np.ndarray:
-    """Which of the points lie on the diagonal line that holds the most of them (a Hough
-    vote over the diagonal directions, within BAND of each line). The corner's box holds
-    more than the diagonal (heavy-tailed noise off both walls, a shelf's top), and a fit
-    to all of them leans toward the rest."""
+def _diagonal_lines(pts: np.ndarray) -> list[np.ndarray]:
+    """The points on each of the TOP_LINES diagonal lines that hold the most of them (a Hough
+    vote over the diagonal directions, within BAND of each line), nearest the corner
+    first. The corner's box can hold more than the diagonal (heavy-tailed noise off both
+    walls, a shelf's or cabinet's top), and a fit to all of them leans toward the rest."""
     angles = np.radians(np.arange(DIAGONAL_ANGLES[0], DIAGONAL_ANGLES[1] + 1e-9, DIAGONAL_STEP))
-    offset = pts @ np.c_[np.cos(angles), np.sin(angles)].T  # (points, directions)
-    best, most = np.zeros(len(pts), bool), 0
+    offset = pts @ np.c_[np.cos(angles), np.sin(angles)].T  # (points, directions): distance from the corner
+    votes = []  # (count, distance from the corner, the phase's bins, direction, bin)
     for shift in (0.0, BAND):  # bins of both phases, so a line on a bin's edge is not split
         bins = np.floor((offset + shift) / (2 * BAND)).astype(np.int64)
-        bins -= bins.min(0)
+        low = bins.min(0)
+        bins -= low
         n = int(bins.max()) + 1
         counts = np.bincount((bins + np.arange(len(angles)) * n).ravel(), minlength=len(angles) * n)
-        k = int(np.argmax(counts))
-        if counts[k] > most:
-            best, most = bins[:, k // n] == k % n, int(counts[k])
-    return best
+        for k in np.flatnonzero(counts >= MIN_POINTS):
+            votes.append((int(counts[k]), float((k % n + low[k // n]) * 2 * BAND), bins, k // n, k % n))
+    kept: list = []  # (distance from the corner, the line's points)
+    for count, distance, bins, direction, k in sorted(votes, key=lambda v: -v[0]):
+        on = bins[:, direction] == k
+        # One vote per line: a vote with SAME_LINE of its points on a stronger one's is that line, turned a little.
+        if all(np.count_nonzero(on & other) < SAME_LINE * count for _, other in kept):
+            kept.append((distance, on))
+            if len(kept) == TOP_LINES:
+                break
+    return [on for _, on in sorted(kept, key=lambda v: v[0])]
 
 
 def cut_corners(loops, top: np.ndarray):

@@ -368,6 +368,11 @@ def test_a_corner_cut_by_a_diagonal_wall_is_cut():
     noise = np.r_[rng.uniform((3.3, 2.5), (4.94, 3.94), (150, 2))]
     noisy = cut_corners([[(0, 0), (5, 0), (5, 4), (0, 4)]], np.r_[top, noise])[0]
     assert np.allclose(sorted(noisy), [(0, 0), (0, 4), (4, 4), (5, 0), (5, 3.2)], atol=0.03)
+    # A cabinet set square to the cut inside the corner: its top's two long edges run parallel
+    # to the diagonal and hold more points than it. The cut is the line nearest the corner.
+    cabinet = np.r_[line((4.6, 2.9), (3.9, 3.46), 300), line((4.3, 2.6), (3.6, 3.16), 300)]
+    furnished = cut_corners([[(0, 0), (5, 0), (5, 4), (0, 4)]], np.r_[top, cabinet])[0]
+    assert np.allclose(sorted(furnished), [(0, 0), (0, 4), (4, 4), (5, 0), (5, 3.2)], atol=0.03)
 
 
 def test_a_window_in_a_sparsely_scanned_wall_is_found_from_its_reveal():
