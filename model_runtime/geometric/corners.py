@@ -36,8 +36,7 @@ SPAN = 0.6  # share of the cut's length (in SPAN_BIN bins) that its points must 
 SPAN_BIN = 0.1  # m
 DIAGONAL_ANGLES = (16.0, 74.0)  # degrees from a wall's normal: the directions a cut may take
 DIAGONAL_STEP = 2.0  # degrees
-TOP_LINES = 4  # the strongest diagonal lines tried, nearest the corner first…
-SAME_LINE = 0.3  # …each counted once: a vote with this share of its points on a stronger one is that line
+TOP_LINES = 4  # the strongest diagonal lines tried, nearest the corner first
 
 
 def _coverage(top: np.ndarray, p: np.ndarray, q: np.ndarray) -> float:
@@ -78,8 +77,12 @@ def _cut(top: np.ndarray, before: np.ndarray, corner: np.ndarray, after: np.ndar
         return None
     # The strongest lines, nearest the corner first: the wall bounds the room, and a cabinet set
     # square to the cut stands inside it, its top's edges often holding more points than the wall.
+    # Each is checked against the walls' points near the corner only (a scan's whole top is large).
+    near = top[(back > -BAND) & (back < max_a + BAND) & (into > -BAND) & (into < max_b + BAND)]
+    if _coverage(near, corner - ua * MIN_CUT, corner) >= EMPTY or _coverage(near, corner, corner + ub * MIN_CUT) >= EMPTY:
+        return None  # the walls run into the corner: no cut, whatever stands inside it
     for inliers in _diagonal_lines(pts):
-        cut = _fitted_cut(top, pts, inliers, corner, ua, ub, max_a, max_b)
+        cut = _fitted_cut(near, pts, inliers, corner, ua, ub, max_a, max_b)
         if cut is not None:
             return cut
     return None
@@ -119,28 +122,34 @@ def _fitted_cut(top, pts, inliers, corner, ua, ub, max_a: float, max_b: float):
 def _diagonal_lines(pts: np.ndarray) -> list[np.ndarray]:
     """The points on each of the TOP_LINES diagonal lines that hold the most of them (a Hough
     vote over the diagonal directions, within BAND of each line), nearest the corner
-    first. The corner's box can hold more than the diagonal (heavy-tailed noise off both
-    walls, a shelf's or cabinet's top), and a fit to all of them leans toward the rest."""
+    first. Each line is voted for by the points no stronger line has taken, so a line
+    turned a little is not found twice. The corner's box can hold more than the diagonal
+    (heavy-tailed noise off both walls, a shelf's or cabinet's top), and a fit to all of
+    them leans toward the rest."""
     angles = np.radians(np.arange(DIAGONAL_ANGLES[0], DIAGONAL_ANGLES[1] + 1e-9, DIAGONAL_STEP))
     offset = pts @ np.c_[np.cos(angles), np.sin(angles)].T  # (points, directions): distance from the corner
-    votes = []  # (count, distance from the corner, the phase's bins, direction, bin)
+    phases = []
     for shift in (0.0, BAND):  # bins of both phases, so a line on a bin's edge is not split
         bins = np.floor((offset + shift) / (2 * BAND)).astype(np.int64)
-        low = bins.min(0)
-        bins -= low
+        bins -= bins.min(0)
         n = int(bins.max()) + 1
-        counts = np.bincount((bins + np.arange(len(angles)) * n).ravel(), minlength=len(angles) * n)
-        for k in np.flatnonzero(counts >= MIN_POINTS):
-            votes.append((int(counts[k]), float((k % n + low[k // n]) * 2 * BAND), bins, k // n, k % n))
-    kept: list = []  # (distance from the corner, the line's points)
-    for count, distance, bins, direction, k in sorted(votes, key=lambda v: -v[0]):
-        on = bins[:, direction] == k
-        # One vote per line: a vote with SAME_LINE of its points on a stronger one's is that line, turned a little.
-        if all(np.count_nonzero(on & other) < SAME_LINE * count for _, other in kept):
-            kept.append((distance, on))
-            if len(kept) == TOP_LINES:
-                break
-    return [on for _, on in sorted(kept, key=lambda v: v[0])]
+        phases.append((bins, n, (bins + np.arange(len(angles)) * n).ravel()))
+    free = np.ones(len(pts), bool)
+    lines = []  # (distance from the corner, the line's points)
+    for _ in range(TOP_LINES):
+        best = None
+        weights = np.repeat(free.astype(np.float64), len(angles))  # the cells are point-major
+        for bins, n, cells in phases:
+            counts = np.bincount(cells, weights=weights, minlength=len(angles) * n)
+            k = int(np.argmax(counts))
+            if counts[k] >= MIN_POINTS and (best is None or counts[k] > best[0]):
+                best = (counts[k], bins[:, k // n] == k % n, k // n)
+        if best is None:
+            break
+        _, on, direction = best
+        lines.append((float(np.median(offset[on, direction])), on))
+        free &= ~on
+    return [on for _, on in sorted(lines, key=lambda v: v[0])]
 
 
 def cut_corners(loops, top: np.ndarray):
