@@ -6,8 +6,8 @@ its centre gives the left and right edges; across the middle of its width, the b
 and top; where the reveal behind the face shows the hole's jambs, sill or head, those
 stand. A door's bottom is the floor. An interior door stays centred between its two
 walls (for the geometric method, also where only one of them is a wall of the scene:
-on the centre line its jambs and the room seen beyond it show). An opening whose hole is not found (or is far from the prediction) keeps the
-model's values.
+on the centre line its jambs and the room seen beyond it show). An opening whose hole
+is not found (or is far from the prediction) keeps the model's values.
 """
 
 from __future__ import annotations
