@@ -28,7 +28,7 @@ from ..refine import with_confidence
 from ..refine.grid import PointGrid
 from ..refine.holes import (OPEN_SHARE, WINDOW_MIN_HEIGHT, WINDOW_WIDTH, box_shape,
                             densities, face_density, face_points, floor_hole_kind, wall_holes)
-from ..refine.openings import FACE_BAND, REVEAL_DEPTH, SEARCH, fit_opening
+from ..refine.openings import FACE_BAND, HOLE_JAMB_REACH, REVEAL_DEPTH, SEARCH, fit_opening
 
 PARTITION_DEPTH = 0.4  # m: a parallel wall this close behind a face is the partition's other face
 BELOW_CEILING = 0.1  # m: a window reaching the floor stops at least this far below the ceiling
@@ -64,7 +64,8 @@ def find_openings(scene: Scene, xyz: np.ndarray) -> Scene:
             continue
         behind = walls.get(attached.wall1_id) if isinstance(attached, Door) else None
         wall = walls[attached.wall0_id]
-        fit = fit_opening(grid, attached, wall, behind, density[wall.id], level_reach=SEARCH, room_on_left=True)
+        fit = fit_opening(grid, attached, wall, behind, density[wall.id], level_reach=SEARCH,
+                          jamb_reach=HOLE_JAMB_REACH, room_on_left=True)
         sized = _as_sized(fit.opening, wall, behind)
         sure = 0.25 * fit.edges_found * fit.emptiness
         if fit.edges_found < 3 or sized is None:

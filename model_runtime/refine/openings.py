@@ -34,6 +34,7 @@ REVEAL_SURFACE_SPREAD = 0.3  # share of the hole's width (for a jamb, of its mid
 SILL_ABOVE_FLOOR = 0.15  # m: a reveal's surface this far above the floor at a hole's bottom is a sill
 LEVEL_REACH = 0.3  # m: how far from a guessed opening's bottom and top its sill and head may be read
 REVEAL_SIDE_REACH = 0.15  # m: how far from the face's edge a jamb may be
+HOLE_JAMB_REACH = 0.45  # m: how far outside a hole's face edge its jamb may be, where the hole was outlined by its reveal
 JAMB_BAND = 0.04  # m: a door's jamb points lie this close to its edge
 BEYOND_FLOOR = 0.08  # m: points this close above the floor beyond a doorway are the next room's floor
 BEYOND_MIN = 6  # points of that floor
@@ -72,7 +73,8 @@ def wall_axes(wall: Wall):
 
 
 def fit_opening(grid: PointGrid, opening: Opening, wall: Wall, behind: Wall | None, density: float,
-                level_reach: float = LEVEL_REACH, room_on_left: bool = False) -> OpeningFit:
+                level_reach: float = LEVEL_REACH, jamb_reach: float = REVEAL_SIDE_REACH,
+                room_on_left: bool = False) -> OpeningFit:
     """`wall` and `behind` (a door's second wall, or None) are the refined walls; `density`
     the wall's points per square metre. `room_on_left`: the wall is known to face its room
     on its left (the geometric method's walls run counter-clockwise round their rooms; a
@@ -82,7 +84,12 @@ def fit_opening(grid: PointGrid, opening: Opening, wall: Wall, behind: Wall | No
     and top its reveal's sill and head are looked for — as far as the edges themselves
     (SEARCH) for the geometric method's holes, each outlined by its own reveal; less for
     the refinement of a layout, whose openings a reveal nearby misleads (measured: the
-    network's windows lose a quarter of their F1 with the longer reach).
+    network's windows lose a quarter of their F1 with the longer reach). `jamb_reach`: the
+    same for a jamb outside the face's edge — HOLE_JAMB_REACH for the geometric method's
+    holes, whose faces' edges a door leaf or furniture in the hole narrows (measured:
+    dev-set doors +0.03 to +0.06); for a layout's openings, where a neighbour's jamb
+    lies as near, REVEAL_SIDE_REACH either way (its windows lose 0.02–0.03 with the
+    longer reach).
 
     The edges are read on each face of the wall on its own, from the points within
     FACE_BAND of it: a glazing frame set into the reveal, or an open door leaf, stands
@@ -131,7 +138,7 @@ def fit_opening(grid: PointGrid, opening: Opening, wall: Wall, behind: Wall | No
     # hole close to a face, and narrows its empty run there.
     middle = reveal & (z > centre_z - height / 4) & (z < centre_z + height / 4)
     jambs = _surfaces(s[middle], z[middle], centre_z - height / 4, centre_z + height / 4)
-    left, right, moved = _nearest(jambs, left, right, REVEAL_SIDE_REACH)
+    left, right, moved = _nearest(jambs, left, right, REVEAL_SIDE_REACH, jamb_reach)
     found += 0 if sides else sum(moved)
 
     # Bottom and top: per face, the median over three columns across the middle of the width.
@@ -207,12 +214,15 @@ def _surfaces(values: np.ndarray, across: np.ndarray, lo: float, hi: float) -> l
     return surfaces
 
 
-def _nearest(surfaces: list[float], low: float, high: float, reach: float) -> tuple[float, float, tuple[bool, bool]]:
+def _nearest(surfaces: list[float], low: float, high: float, reach: float,
+             outward_reach: float | None = None) -> tuple[float, float, tuple[bool, bool]]:
     """The hole's two edges (low, high) moved each onto the surface nearest it within
-    `reach`, and which moved. A move that would close the hole is not made."""
+    `reach` (or `outward_reach`, where given, outside the hole), and which moved. A move
+    that would close the hole is not made."""
     edges, moved = [low, high], [False, False]
-    for k in (0, 1):
-        near = [x for x in surfaces if abs(x - edges[k]) < reach]
+    outward_reach = reach if outward_reach is None else outward_reach
+    for k, outward in ((0, -1.0), (1, 1.0)):
+        near = [x for x in surfaces if abs(x - edges[k]) < (outward_reach if (x - edges[k]) * outward > 0 else reach)]
         if near:
             edges[k] = min(near, key=lambda x: abs(x - edges[k]))
             moved[k] = True
