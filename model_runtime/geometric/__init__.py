@@ -70,12 +70,12 @@ def reconstruct(xyz: np.ndarray) -> tuple[Scene, GeometricReport]:
         report.notes.append("too few points for a geometric reconstruction")
         return Scene(), report
     full, xyz = xyz, thinned(xyz, STRUCTURE_POINTS)
-    ceiling = ceiling_map(xyz)
+    ceiling, room_ceiling = ceiling_map(xyz)
     normals = wall_normals(xyz[(xyz[:, 2] > 1.0) & (xyz[:, 2] < ceiling - 0.06), :2])  # walls, not the ceiling
     oblique = np.c_[to_oblique(xyz[:, :2], normals), xyz[:, 2]]  # both wall families along the axes here
     xs, ys = face_lines(oblique, ceiling)
     report.lines = len(xs) + len(ys)
-    grid = wall_edges(oblique, xs, ys, ceiling)
+    grid = wall_edges(oblique, xs, ys, ceiling, room_ceiling)
     labels = room_cells(grid, oblique[np.abs(xyz[:, 2]) < FLOOR_Z, :2])
     loops = room_loops(grid, labels)
     flat = (xyz[:, 2] < 0.08) | (xyz[:, 2] > ceiling - 0.08)  # floor and ceiling: they run up to each room's own faces

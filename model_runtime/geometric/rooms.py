@@ -23,6 +23,7 @@ from ..language import Wall
 from ..refine.fitting import histogram_peaks
 
 CEILING_CELL = 0.5  # m: the ceiling-height map's cells
+LOW_CELL = 0.5  # m: a cell whose ceiling reads this much under its neighbours' has furniture's top for it
 TOP_BAND = (0.7, 0.03)  # m below the local ceiling: the band whose points propose wall faces
 EDGE_FLOOR = 0.1  # m: points above this count for a wall's coverage
 LINE_BIN = 0.01  # m
@@ -36,6 +37,7 @@ EDGE_BAND = 0.03  # m: points this close to a line lie on it
 TOP_Z = (0.4, 0.06)  # m below the local ceiling: where a wall's points reach and furniture's rarely do
 TOP_SUPPORT = 0.15  # share of a cell edge with points just under the ceiling for it to be a wall
 WALL_COVERAGE = 0.5  # share of a cell edge with points along it for the edge to be a wall
+BEHIND_REACH = (0.35, 1.2)  # m: how far behind a wardrobe's front the wall it stands against is
 PARTITION_MAX = 0.32  # m: a cell this thin between two walls is the inside of a partition
 GAP_FILL = 1.0  # m: an open stretch of a line this short between two walls is filled
 MIN_ROOM_AREA = 1.5  # m²
@@ -55,10 +57,14 @@ class Grid:
     wall_y: np.ndarray  # (len(ys), len(xs) - 1): edge on line y = ys[j] between xs[i] and xs[i + 1] is a wall
 
 
-def ceiling_map(xyz: np.ndarray, cell: float = CEILING_CELL):
-    """Per point, the ceiling height above it: a high quantile of the heights in its map cell."""
+def ceiling_map(xyz: np.ndarray, cell: float = CEILING_CELL) -> tuple[np.ndarray, np.ndarray]:
+    """Per point, the ceiling height above it: a high quantile of the heights in its map
+    cell; and the *room's* ceiling there — the median of those of its cell and the eight
+    around it, where that is more than LOW_CELL higher. A wardrobe's top, scanned where
+    the ceiling above it barely was, makes its cells read low; its neighbours in the open
+    room read the ceiling (a cell's few stray points above the ceiling move no median)."""
     if len(xyz) == 0:
-        return np.zeros(0)
+        return np.zeros(0), np.zeros(0)
     ij = np.floor(xyz[:, :2] / cell).astype(np.int64)
     ij -= ij.min(0)
     key = ij[:, 0] * (int(ij[:, 1].max()) + 1) + ij[:, 1]  # one integer per cell: a 1D sort, not a sort of rows
@@ -68,7 +74,12 @@ def ceiling_map(xyz: np.ndarray, cell: float = CEILING_CELL):
     top = xyz[order[starts + np.floor(0.98 * (counts - 1)).astype(np.int64)], 2]  # 98th percentile per cell
     inverse = np.empty(len(xyz), np.int64)
     inverse[order] = np.repeat(np.arange(len(starts)), counts)  # each point's cell, in the cells' order
-    return top[inverse]
+    i, j = (ij[order[starts]] + 1).T  # each occupied cell, in an image with a border of empty cells
+    image = np.full((int(i.max()) + 2, int(j.max()) + 2), np.nan)
+    image[i, j] = top
+    around = np.stack([image[i + di, j + dj] for di in (-1, 0, 1) for dj in (-1, 0, 1)])
+    room = np.nanmedian(around, axis=0)  # the cell itself is never empty: no all-nan column
+    return top[inverse], np.where(room > top + LOW_CELL, room, top)[inverse]
 
 
 def face_lines(xyz: np.ndarray, ceiling: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -101,14 +112,21 @@ def _coverage(along: np.ndarray, lo: float, n: int, bin_size: float) -> np.ndarr
     return hit
 
 
-def wall_edges(xyz: np.ndarray, xs: np.ndarray, ys: np.ndarray, ceiling: np.ndarray) -> Grid:
+def wall_edges(xyz: np.ndarray, xs: np.ndarray, ys: np.ndarray, ceiling: np.ndarray,
+               room_ceiling: np.ndarray | None = None) -> Grid:
     """Which edges of the grid the points show as walls: covered along at least WALL_COVERAGE
     of their length by points of any height, and reaching up to the ceiling somewhere
     along it (TOP_SUPPORT of it near the ceiling): furniture stands against walls, and
-    its faces are covered too, but it stops short of the ceiling."""
+    its faces are covered too, but it stops short of the ceiling. Where the ceiling
+    above a wardrobe was barely scanned its top reads as the ceiling, and its front as
+    a wall; so with `room_ceiling` (`ceiling_map`'s second map) an edge that reaches
+    only the low local ceiling, not the room's, is furniture where a line BEHIND_REACH
+    from it (too far for a partition's other face) has an edge that reaches the room's
+    ceiling over the same stretch: the wall the wardrobe stands against."""
     z = xyz[:, 2]
     body = xyz[(z > EDGE_FLOOR) & (z < ceiling - 0.05)]
     top = xyz[(z > ceiling - TOP_Z[0]) & (z < ceiling - TOP_Z[1])]
+    high = xyz[(z > room_ceiling - TOP_Z[0]) & (z < room_ceiling - TOP_Z[1])] if room_ceiling is not None else None
     step = _edge_bin(top, xs, ys)
     wall_x = np.zeros((len(xs), max(len(ys) - 1, 0)), bool)
     wall_y = np.zeros((len(ys), max(len(xs) - 1, 0)), bool)
@@ -118,14 +136,29 @@ def wall_edges(xyz: np.ndarray, xs: np.ndarray, ys: np.ndarray, ceiling: np.ndar
         lo = float(other[0])
         n = int(math.ceil((other[-1] - lo) / step)) + 1
         bins = np.floor((other - lo) / step + 0.5).astype(np.int64)
+        near_line = [_near_lines(points, axis) for points in (body, top) + ((high,) if high is not None else ())]
+        reaches_room = np.zeros_like(walls)
         for i, c in enumerate(lines):
-            covered = _coverage(body[np.abs(body[:, axis] - c) < EDGE_BAND, 1 - axis], lo, n, step)
-            reaches = _coverage(top[np.abs(top[:, axis] - c) < EDGE_BAND, 1 - axis], lo, n, step)
+            covered, reaches, *room = (_coverage(near(c), lo, n, step) for near in near_line)
             for j in range(len(other) - 1):
                 a, b = bins[j], max(bins[j + 1], bins[j] + 1)
                 walls[i, j] = covered[a:b].mean() >= WALL_COVERAGE and reaches[a:b].mean() >= TOP_SUPPORT
+                reaches_room[i, j] = walls[i, j] and bool(room) and room[0][a:b].mean() >= TOP_SUPPORT
+        if high is not None:
+            for i, c in enumerate(lines):
+                behind = (np.abs(lines - c) > BEHIND_REACH[0]) & (np.abs(lines - c) < BEHIND_REACH[1])
+                walls[i] &= reaches_room[i] | ~reaches_room[behind].any(0)
+        for i in range(len(lines)):
             _fill_gaps(walls[i], np.diff(other))
     return Grid(xs, ys, wall_x, wall_y)
+
+
+def _near_lines(points: np.ndarray, axis: int):
+    """A lookup: for a line `axis` = c, the other coordinate of the points within
+    EDGE_BAND of it (sorted once, sliced per line)."""
+    order = np.argsort(points[:, axis], kind="stable")
+    along, across = points[order, axis], points[order, 1 - axis]
+    return lambda c: across[np.searchsorted(along, c - EDGE_BAND):np.searchsorted(along, c + EDGE_BAND)]
 
 
 def _edge_bin(top: np.ndarray, xs: np.ndarray, ys: np.ndarray) -> float:

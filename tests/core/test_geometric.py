@@ -463,6 +463,32 @@ def test_a_rooms_ceiling_is_the_highest_strong_level_not_a_wardrobe_top():
     assert _ceiling_level(np.zeros(0), 2.5) == 2.5
 
 
+def test_a_wardrobe_under_a_barely_scanned_ceiling_is_no_wall(monkeypatch):
+    # A wardrobe 2.0 m tall and 0.6 m deep along the first room's north wall (y = 3): its
+    # front and top are scanned, the ceiling above it is not, so its cells' ceiling reads
+    # as its top and its front reaches "the ceiling"; the wall behind shows above it.
+    import model_runtime.geometric as geometric_method
+    rng = np.random.default_rng(12)
+    xyz = _two_rooms(rng)
+    over = (xyz[:, 0] > 0.4) & (xyz[:, 0] < 3.6) & (xyz[:, 1] > 2.35)
+    hidden = over & ((xyz[:, 2] > 2.5) & (xyz[:, 1] < 2.97) | (xyz[:, 2] < 2.0))  # the ceiling above it, the wall behind it
+    front = _face(rng, (0.5, 2.4), (3.5, 2.4), 0.0, 2.0)
+    gx, gy = (g.ravel() for g in np.meshgrid(np.arange(0.5, 3.5, 0.03), np.arange(2.4, 3.0, 0.03)))
+    top = np.c_[gx, gy, np.full(len(gx), 2.0)] + rng.normal(0, 0.003, (len(gx), 3))
+    xyz = np.concatenate([xyz[~hidden], front, top])
+
+    def north_face(scene):
+        return [w for w in scene.walls if abs(w.a[1] - w.b[1]) < 0.01 and min(w.a[0], w.b[0]) < 1.0 and max(w.a[0], w.b[0]) > 3.0
+                and 1.5 < w.a[1] < 3.2]
+
+    scene, _ = reconstruct(xyz)
+    assert [round(w.a[1], 2) for w in north_face(scene)] == [3.0]
+    real_ceiling_map = geometric_method.ceiling_map
+    monkeypatch.setattr(geometric_method, "ceiling_map", lambda pts: (real_ceiling_map(pts)[0],) * 2)
+    scene, _ = reconstruct(xyz)  # without the room's ceiling the wardrobe's front is the room's wall
+    assert [round(w.a[1], 2) for w in north_face(scene)] == [2.4]
+
+
 def test_a_sheared_plans_walls_keep_their_measured_slant():
     # A generated two-room plan sheared by 4.6° (its furniture stands square to the axes):
     # the refinement must fit the leaning walls along their own direction, not search
