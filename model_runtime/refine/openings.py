@@ -204,13 +204,18 @@ def _surfaces(values: np.ndarray, across: np.ndarray, lo: float, hi: float) -> l
     too, which a frame set into the reveal does not, loses the sparse scans' sills.)"""
     if len(values) < REVEAL_SURFACE_POINTS or hi <= lo:
         return []
+    order = np.argsort(values, kind="stable")  # sorted once: each peak's points are a slice
+    values, across = values[order], across[order]
     surfaces = []
-    for peak, _ in histogram_peaks(values, float(values.min()) - 0.05, float(values.max()) + 0.05, 0.01,
+    for peak, _ in histogram_peaks(values, float(values[0]) - 0.05, float(values[-1]) + 0.05, 0.01,
                                    REVEAL_SURFACE_POINTS / 9):
-        on = np.abs(values - peak) < REVEAL_SURFACE_BAND
-        bins = np.unique(((across[on] - lo) / REVEAL_SURFACE_BIN).astype(np.int64))
-        if np.count_nonzero(on) >= REVEAL_SURFACE_POINTS and len(bins) * REVEAL_SURFACE_BIN >= REVEAL_SURFACE_SPREAD * (hi - lo):
-            surfaces.append(float(np.median(values[on])))
+        i0 = int(np.searchsorted(values, peak - REVEAL_SURFACE_BAND, "right"))
+        i1 = int(np.searchsorted(values, peak + REVEAL_SURFACE_BAND, "left"))
+        if i1 - i0 < REVEAL_SURFACE_POINTS:
+            continue
+        bins = np.unique(((across[i0:i1] - lo) / REVEAL_SURFACE_BIN).astype(np.int64))
+        if len(bins) * REVEAL_SURFACE_BIN >= REVEAL_SURFACE_SPREAD * (hi - lo):
+            surfaces.append(float(np.median(values[i0:i1])))
     return surfaces
 
 
