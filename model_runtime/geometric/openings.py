@@ -107,8 +107,12 @@ def _as_sized(o, wall: Wall, behind: Wall | None):
     top = o.position[2] + o.height / 2
     if kind == "window" and behind is None and o.height <= FLOOR_WINDOW_MAX_HEIGHT \
             and top <= geometry.wall_base(wall) + wall.height - BELOW_CEILING:
-        return Window(id=WINDOW_ID_BASE, wall0_id=o.wall0_id, wall1_id=-1, position=o.position, width=o.width,
-                      height=o.height, extra=dict(o.extra))
+        # On the wall's face, as every window of an outside wall is: fitted as a door, it
+        # may have been moved onto a partition's centre line (the ground seen beyond it).
+        along, _ = geometry.offset_on_wall(o.position, wall)
+        x, y = np.array(wall.a[:2]) + geometry.wall_vector(wall)[0] * along
+        return Window(id=WINDOW_ID_BASE, wall0_id=o.wall0_id, wall1_id=-1, position=(float(x), float(y), o.position[2]),
+                      width=o.width, height=o.height, extra=dict(o.extra))
     return None
 
 

@@ -582,6 +582,10 @@ def test_a_fitted_opening_must_keep_an_openings_size_and_a_hole_from_the_floor_i
         french = _as_sized(Door(1000, 1, -1, (1.0, 0.0, height / 2), width, height), low, None)
         assert isinstance(french, Window) and (french.width, french.height, french.wall1_id) == (width, height, -1)
     assert _as_sized(Door(1000, 1, -1, (1.0, 0.0, 1.42), 0.9, 2.84), low, None) is None  # to the ceiling: a missed strip
+    # Fitted as a door, a French window may have moved onto a partition's centre line (the
+    # ground seen beyond it); as a window of an outside wall it goes back onto the face.
+    french = _as_sized(Door(1000, 1, -1, (1.0, -0.15, 1.28), 1.9, 2.56), low, None)
+    assert isinstance(french, Window) and french.position == pytest.approx((1.0, 0.0, 1.28))
     assert _as_sized(Door(1000, 1, 2, (1.0, -0.075, 1.28), 0.9, 2.56), low, behind) is None  # through a partition
     assert _as_sized(Window(2000, 0, -1, (0.0, 0.0, 1.5), 0.2, 1.0), wall, None) is None  # a slit beside a window
     assert _as_sized(Window(2000, 0, -1, (0.0, 0.0, 1.5), 1.0, 0.2), wall, None) is None
