@@ -65,7 +65,7 @@ def find_openings(scene: Scene, xyz: np.ndarray) -> Scene:
         behind = walls.get(attached.wall1_id) if isinstance(attached, Door) else None
         wall = walls[attached.wall0_id]
         fit = fit_opening(grid, attached, wall, behind, density[wall.id], level_reach=SEARCH,
-                          jamb_reach=HOLE_JAMB_REACH, room_on_left=True)
+                          jamb_reach=HOLE_JAMB_REACH, door_head=True, room_on_left=True)
         sized = _as_sized(fit.opening, wall, behind)
         sure = 0.25 * fit.edges_found * fit.emptiness
         if fit.edges_found < 3 or sized is None:

@@ -38,6 +38,8 @@ HOLE_JAMB_REACH = 0.45  # m: how far outside a hole's face edge its jamb may be,
 JAMB_BAND = 0.04  # m: a door's jamb points lie this close to its edge
 BEYOND_FLOOR = 0.08  # m: points this close above the floor beyond a doorway are the next room's floor
 BEYOND_MIN = 6  # points of that floor
+DOOR_HEAD_ABOVE = 1.5  # m above the floor: a door's head is looked for higher (a handle, a leaf's edge are lower)
+DOOR_HEAD_RISE = 0.3  # m: how far above the face's reading a door's head may be (far more: the next room's ceiling)
 
 
 @dataclass
@@ -74,7 +76,7 @@ def wall_axes(wall: Wall):
 
 def fit_opening(grid: PointGrid, opening: Opening, wall: Wall, behind: Wall | None, density: float,
                 level_reach: float = LEVEL_REACH, jamb_reach: float = REVEAL_SIDE_REACH,
-                room_on_left: bool = False) -> OpeningFit:
+                door_head: bool = False, room_on_left: bool = False) -> OpeningFit:
     """`wall` and `behind` (a door's second wall, or None) are the refined walls; `density`
     the wall's points per square metre. `room_on_left`: the wall is known to face its room
     on its left (the geometric method's walls run counter-clockwise round their rooms; a
@@ -89,7 +91,11 @@ def fit_opening(grid: PointGrid, opening: Opening, wall: Wall, behind: Wall | No
     holes, whose faces' edges a door leaf or furniture in the hole narrows (measured:
     dev-set doors +0.03 to +0.06); for a layout's openings, where a neighbour's jamb
     lies as near, REVEAL_SIDE_REACH either way (its windows lose 0.02–0.03 with the
-    longer reach).
+    longer reach). `door_head`: a door's top moves onto the head its reveal shows, as a
+    window's does (down by up to `level_reach`, up by DOOR_HEAD_RISE) — for the geometric
+    method's holes: the face above a door is often ragged (a patch missed over it reads
+    the door taller than any door; measured: dev-set doors +0.01 to +0.05); a layout's
+    doors, placed roughly, lose 0.02–0.03 with it, another opening's head misleading them.
 
     The edges are read on each face of the wall on its own, from the points within
     FACE_BAND of it: a glazing frame set into the reveal, or an open door leaf, stands
@@ -160,11 +166,15 @@ def fit_opening(grid: PointGrid, opening: Opening, wall: Wall, behind: Wall | No
         found += 2
     elif is_door:  # the top was not seen; the bottom is the floor all the same
         found += 1
+    margin = min(REVEAL_EDGE, (right - left) / 4)  # off the jambs
+    between_jambs = reveal & (s > left + margin) & (s < right - margin)
     if is_door:
         bottom = base
+        if door_head:  # where the reveal shows the head, it is surer than the face's ragged edge above
+            high = between_jambs & (z > base + DOOR_HEAD_ABOVE)
+            heads = [h for h in _surfaces(z[high], s[high], left, right) if -level_reach < h - top < DOOR_HEAD_RISE]
+            top = min(heads, key=lambda h: abs(h - top)) if heads else top
     else:  # a window's sill and head, where its reveal shows them, are surer than the face's edges
-        margin = min(REVEAL_EDGE, (right - left) / 4)  # off the jambs
-        between_jambs = reveal & (s > left + margin) & (s < right - margin)
         levels = _surfaces(z[between_jambs], s[between_jambs], left, right)
         bottom, top, moved = _nearest(levels, bottom, top, level_reach)
         found += 0 if ends else sum(moved)

@@ -89,6 +89,28 @@ def test_two_rooms_with_a_partition_a_door_through_both_walls_and_a_window():
     assert window.width == pytest.approx(1.2, abs=0.04) and window.height == pytest.approx(1.0, abs=0.04)
 
 
+def test_a_doors_head_is_read_from_its_reveal_where_a_patch_above_it_was_missed(monkeypatch):
+    # The partition's door (y 1.0…1.9, 2.05 m high) with its reveal through the 0.15 m wall
+    # (jambs and head), and a patch of both faces missed over it (up to 2.45 m): the faces
+    # read the hole 2.45 m tall — taller than any door — but the reveal shows the head.
+    import model_runtime.geometric.openings as geometric_openings
+    from model_runtime.refine import openings as refine_openings
+    rng = np.random.default_rng(3)
+    xyz = _two_rooms(rng)
+    patch = (xyz[:, 0] > 3.9) & (xyz[:, 0] < 4.25) & (xyz[:, 1] > 0.95) & (xyz[:, 1] < 1.95) & (xyz[:, 2] > 2.0) & (xyz[:, 2] < 2.45)
+    across = np.arange(4.04, 4.115, 0.015)  # clear of both faces (FACE_BAND): the faces do not see the head
+    y, x = (g.ravel() for g in np.meshgrid(np.arange(1.0, 1.9, 0.02), across))
+    z, xz = (g.ravel() for g in np.meshgrid(np.arange(0.0, 2.05, 0.02), across))
+    reveal = np.r_[np.c_[x, y, np.full(len(x), 2.05)], np.c_[xz, np.full(len(z), 1.0), z], np.c_[xz, np.full(len(z), 1.9), z]]
+    xyz = np.r_[xyz[~patch], reveal + rng.normal(0, 0.003, reveal.shape)]
+    scene, _ = reconstruct(xyz)
+    assert len(scene.doors) == 1 and scene.doors[0].height == pytest.approx(2.05, abs=0.03)
+    real_fit = refine_openings.fit_opening
+    monkeypatch.setattr(geometric_openings, "fit_opening", lambda *a, **k: real_fit(*a, **{**k, "door_head": False}))
+    scene, _ = reconstruct(xyz)  # read from the faces alone, the hole is no door
+    assert not any(d.height == pytest.approx(2.05, abs=0.03) for d in scene.doors)
+
+
 def test_a_round_patch_the_scan_missed_is_no_window_and_a_square_hole_is_one_without_its_reveal():
     scene, _ = reconstruct(_two_rooms(np.random.default_rng(0), reveal=False, round_hole=True))
     assert len(scene.walls) == 8 and len(scene.doors) == 1
