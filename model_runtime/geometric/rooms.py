@@ -5,7 +5,8 @@ Works in a frame where z is up, the floor at 0 and the main walls along x and y 
 data layer's canonical frame). numpy only.
 
     points near the ceiling ──face_lines──▶ x = c and y = c lines where walls' faces are
-    lines ──▶ a grid of cells; each cell edge a wall or not (points along it)
+    lines ──▶ a grid of cells; each cell edge a wall or not (points along it, up to the
+              ceiling: the room's, where a wardrobe's top reads as its cells' ceiling)
     cells ──▶ outside (reached from beyond the scan without crossing a wall), solid
               (the inside of a partition: thin, walled on both long sides), or free
     free cells joined through open edges ──▶ rooms ──▶ each room's boundary: its walls
@@ -136,14 +137,18 @@ def wall_edges(xyz: np.ndarray, xs: np.ndarray, ys: np.ndarray, ceiling: np.ndar
         lo = float(other[0])
         n = int(math.ceil((other[-1] - lo) / step)) + 1
         bins = np.floor((other - lo) / step + 0.5).astype(np.int64)
-        near_line = [_near_lines(points, axis) for points in (body, top) + ((high,) if high is not None else ())]
+        body_near, top_near = _line_lookup(body, axis), _line_lookup(top, axis)
+        high_near = _line_lookup(high, axis) if high is not None else None
         reaches_room = np.zeros_like(walls)
         for i, c in enumerate(lines):
-            covered, reaches, *room = (_coverage(near(c), lo, n, step) for near in near_line)
+            covered = _coverage(body_near(c), lo, n, step)
+            reaches = _coverage(top_near(c), lo, n, step)
+            reaches_high = _coverage(high_near(c), lo, n, step) if high_near else None
             for j in range(len(other) - 1):
                 a, b = bins[j], max(bins[j + 1], bins[j] + 1)
                 walls[i, j] = covered[a:b].mean() >= WALL_COVERAGE and reaches[a:b].mean() >= TOP_SUPPORT
-                reaches_room[i, j] = walls[i, j] and bool(room) and room[0][a:b].mean() >= TOP_SUPPORT
+                if reaches_high is not None:
+                    reaches_room[i, j] = walls[i, j] and reaches_high[a:b].mean() >= TOP_SUPPORT
         if high is not None:
             for i, c in enumerate(lines):
                 behind = (np.abs(lines - c) > BEHIND_REACH[0]) & (np.abs(lines - c) < BEHIND_REACH[1])
@@ -153,7 +158,7 @@ def wall_edges(xyz: np.ndarray, xs: np.ndarray, ys: np.ndarray, ceiling: np.ndar
     return Grid(xs, ys, wall_x, wall_y)
 
 
-def _near_lines(points: np.ndarray, axis: int):
+def _line_lookup(points: np.ndarray, axis: int):
     """A lookup: for a line `axis` = c, the other coordinate of the points within
     EDGE_BAND of it (sorted once, sliced per line)."""
     order = np.argsort(points[:, axis], kind="stable")
