@@ -126,47 +126,42 @@ def test_a_windows_sill_is_read_from_its_reveal_where_the_wall_below_it_was_bare
     assert fit.sill_seen  # which no door has: of a door's and a window's overlapping holes, this window stands
 
 
-def test_a_doors_jambs_are_read_from_its_reveal_where_an_open_leaf_narrows_its_hole():
-    # A 0.9 m door (s 1.5…2.4) through a 20 cm deep wall, its leaf open 15° into the room
-    # from the hinge at s = 2.4: near the face the leaf's points fill the doorway's last
-    # 10 cm, but the jambs through the wall stand where the hole ends.
+def _door_with_open_leaf(rng, degrees: float):
+    """The box room's south wall with a 0.9 m door (s 1.5…2.4) through it, its jambs through
+    the wall (20 cm deep) and its leaf open `degrees` into the room from the hinge at s = 2.4:
+    (the point grid, the walls, the south wall's face density)."""
     from model_runtime.refine.grid import PointGrid
     from model_runtime.refine.holes import face_density, face_points
-    from model_runtime.refine.openings import fit_opening
-    rng = np.random.default_rng(7)
     xyz, walls = _box_room(rng, door=(1.5, 2.4, -1.0, 2.1))
     dz, dd = (g.ravel() for g in np.meshgrid(np.arange(0.0, 2.1, 0.03), np.arange(0.04, 0.2, 0.03)))
     jambs = np.r_[np.c_[np.full(len(dz), 1.5), -dd, dz], np.c_[np.full(len(dz), 2.4), -dd, dz]]
     t, lz = (g.ravel() for g in np.meshgrid(np.arange(0.0, 0.88, 0.02), np.arange(0.0, 2.09, 0.02)))
-    angle = math.radians(15)
+    angle = math.radians(degrees)
     leaf = np.c_[2.4 - t * math.cos(angle), t * math.sin(angle), lz]
     xyz = np.r_[xyz, jambs, leaf] + rng.normal(0, 0.003, (len(xyz) + len(jambs) + len(leaf), 3))
     grid = PointGrid(xyz)
+    return grid, walls, face_density(face_points(grid, walls[0]), walls[0])
+
+
+def test_a_doors_jambs_are_read_from_its_reveal_where_an_open_leaf_narrows_its_hole():
+    # The leaf open 15°: near the face its points fill the doorway's last 10 cm, but the
+    # jambs through the wall stand where the hole ends.
+    from model_runtime.refine.openings import fit_opening
+    grid, walls, density = _door_with_open_leaf(np.random.default_rng(7), 15)
     predicted = Door(1000, 0, -1, (1.95, 0.0, 1.0), 0.8, 2.0)
-    fit = fit_opening(grid, predicted, walls[0], None, face_density(face_points(grid, walls[0]), walls[0]))
+    fit = fit_opening(grid, predicted, walls[0], None, density)
     door = fit.opening
     assert door.width == pytest.approx(0.9, abs=0.02) and door.position[0] == pytest.approx(1.95, abs=0.01)
     assert door.height == pytest.approx(2.1, abs=0.03) and fit.edges_found >= 3 and not fit.sill_seen
 
 
 def test_a_holes_jamb_is_read_farther_out_where_a_leaf_nearly_closed_narrows_its_face_by_a_third():
-    # The same door with its leaf open only 5°: within FACE_BAND of the face the leaf fills
-    # the doorway's last 0.35 m. The geometric method's holes (outlined by their reveal)
-    # take the jamb that far out; a layout's openings, whose neighbours' jambs can lie as
-    # near, keep the short reach and the narrowed reading.
-    from model_runtime.refine.grid import PointGrid
-    from model_runtime.refine.holes import face_density, face_points
+    # The leaf open only 5°: within FACE_BAND of the face it fills the doorway's last 0.35 m.
+    # The geometric method's holes (outlined by their reveal) take the jamb that far out; a
+    # layout's openings, whose neighbours' jambs can lie as near, keep the short reach and
+    # the narrowed reading.
     from model_runtime.refine.openings import HOLE_JAMB_REACH, fit_opening
-    rng = np.random.default_rng(8)
-    xyz, walls = _box_room(rng, door=(1.5, 2.4, -1.0, 2.1))
-    dz, dd = (g.ravel() for g in np.meshgrid(np.arange(0.0, 2.1, 0.03), np.arange(0.04, 0.2, 0.03)))
-    jambs = np.r_[np.c_[np.full(len(dz), 1.5), -dd, dz], np.c_[np.full(len(dz), 2.4), -dd, dz]]
-    t, lz = (g.ravel() for g in np.meshgrid(np.arange(0.0, 0.88, 0.02), np.arange(0.0, 2.09, 0.02)))
-    angle = math.radians(5)
-    leaf = np.c_[2.4 - t * math.cos(angle), t * math.sin(angle), lz]
-    xyz = np.r_[xyz, jambs, leaf] + rng.normal(0, 0.003, (len(xyz) + len(jambs) + len(leaf), 3))
-    grid = PointGrid(xyz)
-    density = face_density(face_points(grid, walls[0]), walls[0])
+    grid, walls, density = _door_with_open_leaf(np.random.default_rng(8), 5)
     hole = Door(1000, 0, -1, (1.78, 0.0, 1.0), 0.56, 2.0)  # as the face image reads it
     door = fit_opening(grid, hole, walls[0], None, density, jamb_reach=HOLE_JAMB_REACH).opening
     assert door.width == pytest.approx(0.9, abs=0.02) and door.position[0] == pytest.approx(1.95, abs=0.01)
