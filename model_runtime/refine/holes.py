@@ -34,6 +34,7 @@ DOOR_TALLEST = 2.3  # m: a hole from the floor that is taller is a French window
 WINDOW_WIDTH = (0.35, 3.0)  # m
 WINDOW_MIN_HEIGHT = 0.35  # m
 SPAN_AGREE = 0.75  # a window's sill and head: where this share of its columns' gaps start and end, at least
+SPAN_SHARE = 0.5  # a window's end column whose gap covers less of the rows so agreed is beside it
 NARROW_SLACK = 2.0  # cells: a run of empty columns falls short of its hole by up to a cell each side (edge cells hold the frame)
 SLACK_MIN_POINTS = 1.0  # expected points per cell, at least, for the slack: sparser, a cell is empty by chance
 FRAMED = 0.4  # share of the ring of cells around a window's hole that must have points
@@ -46,7 +47,8 @@ BEHIND_PARTITION = 0.35  # share of them: more, and what is behind the face is a
 REVEAL_QUANTILE = 0.03  # a reveal's extent: its points' quantiles, clear of a stray few
 OPEN_SHARE = 0.3  # a window's face holds at most this share of the density beside it
 STRAIGHT_AT = (0.15, 0.5, 0.85)  # of a hole's height (and width): where its edges are read
-STRAIGHT_BAND = 0.04  # m: the points this close to each reading's line take part
+STRAIGHT_BAND = 0.04  # m: the points this close to each reading's line take part…
+STRAIGHT_SPACING = 0.03  # m: …or, round a window of a sparse face, as many more as put its points this close along the line
 STRAIGHT_TOLERANCE = (0.05, 0.03)  # m, and share of the hole's size: how far the readings of one edge may differ
 
 Box = tuple[float, float, float, float]
@@ -138,7 +140,10 @@ def image_holes(face: Face, wall: Wall) -> list[tuple[str, Box]]:
         # or below part of a window lengthens only some columns' gaps.
         z0 = _quantile([spans[k][0] for k in range(k0, k1)], SPAN_AGREE) * cell
         z1 = _quantile([spans[k][1] for k in range(k0, k1)], 1 - SPAN_AGREE) * cell
+        if z1 - z0 < WINDOW_MIN_HEIGHT:  # the columns' gaps agree on too little (or on nothing: z1 < z0)
+            continue
         i0, i1 = int(z0 / cell), max(int(z1 / cell), int(z0 / cell) + 1)
+        k0, k1 = _trimmed(spans, k0, k1, i0, i1)
         k0, k1 = _widened(occupied, k0, k1, i0, i1)
         if (k1 - k0) * cell > WINDOW_WIDTH[1]:
             continue
@@ -157,6 +162,22 @@ def _quantile(values: list, q: float) -> float:
     lo = int(at)
     hi = min(lo + 1, len(ordered) - 1)
     return float(ordered[lo] + (at - lo) * (ordered[hi] - ordered[lo]))
+
+
+def _trimmed(spans: list, k0: int, k1: int, i0: int, i1: int) -> tuple[int, int]:
+    """The window's columns [k0, k1) without the end columns whose gap covers less than
+    SPAN_SHARE of its rows [i0, i1): a column half on the face beside the window has
+    its longest gap elsewhere (a stretch below the sill), and a box a column too wide
+    reads the face beside the hole as its edge."""
+    def share(k: int) -> float:
+        lo, hi = spans[k]
+        return max(0, min(hi, i1) - max(lo, i0)) / max(i1 - i0, 1)
+
+    while k1 - k0 > 1 and share(k0) < SPAN_SHARE:
+        k0 += 1
+    while k1 - k0 > 1 and share(k1 - 1) < SPAN_SHARE:
+        k1 -= 1
+    return k0, k1
 
 
 def _widened(occupied: np.ndarray, k0: int, k1: int, i0: int, i1: int) -> tuple[int, int]:
@@ -256,23 +277,36 @@ def _square_cut(s, z, s0: float, s1: float, z0: float, z1: float, door: bool = F
     a black or shiny surface, a spot the tracker lost) is round-edged or ragged. The
     edges are read at three heights and three places across, as the nearest face points
     to the hole's centre; each side's three readings must agree. A door's bottom is the
-    floor, and not read."""
+    floor, and not read. Round a window each reading's band is sized to the face's
+    density — wide enough for a point every STRAIGHT_SPACING along it, but at most
+    STRAIGHT_AT[0] of the hole's size, so that the three readings of a narrow hole do
+    not share their points — and its readings may differ by half the step expected
+    between its points as well: in a sparse face's narrow band the nearest point lies
+    anywhere within 10–15 cm of the edge (measured on the development scenes: windows
+    +0.01 to +0.02)."""
     cs, cz = (s0 + s1) / 2, (z0 + z1) / 2
     width, height = s1 - s0, z1 - z0
-    sides = []
+    around = 0.0 if door else densities(s, z, (s0, s1, z0, z1))[1]
     for along, across, centre, size, other, floor in ((s, z, cs, width, (z0, z1), False),
                                                       (z, s, cz, height, (s0, s1), door)):
         lows, highs = [], []
+        band, slack = STRAIGHT_BAND, 0.0
+        if not door:  # a door keeps the narrow band: an open leaf at its jamb reads into a wide one
+            band = min(max(STRAIGHT_BAND, 1.0 / (2 * STRAIGHT_SPACING * max(around, 1e-6))),
+                       STRAIGHT_AT[0] * (other[1] - other[0]))
+            slack = 0.5 / max(2 * band * around, 1e-6)  # half the expected step between its points
         for t in STRAIGHT_AT:
             at = other[0] + t * (other[1] - other[0])
-            row = along[np.abs(across - at) < STRAIGHT_BAND]
+            row = along[np.abs(across - at) < band]
             below, above = row[row < centre], row[row > centre]
             if len(above) == 0 or (len(below) == 0 and not floor):
                 return False
             lows.append(float(below.max()) if not floor else z0)
             highs.append(float(above.min()))
-        sides += [(lows, size), (highs, size)]
-    return all(max(v) - min(v) <= STRAIGHT_TOLERANCE[0] + STRAIGHT_TOLERANCE[1] * size for v, size in sides)
+        tolerance = STRAIGHT_TOLERANCE[0] + STRAIGHT_TOLERANCE[1] * size + slack
+        if any(max(v) - min(v) > tolerance for v in (lows, highs)):
+            return False
+    return True
 
 
 def _framed(occupied: np.ndarray, k0: int, k1: int, i0: int, i1: int) -> bool:

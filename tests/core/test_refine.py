@@ -411,3 +411,47 @@ def test_a_wall_meeting_a_partition_ends_at_its_own_rooms_face():
     west_a = Wall(3, (0.0, 0.0, 0.0), (0.0, -3.0, 0.0), 2.5)
     refined, _ = refine_scene(Scene(walls=predicted[:2] + [west_a]), np.r_[xyz, _plane_points(rng, (0, 0), (0, -3), 0.0, 2.5)])
     assert refined.walls[2].a[:2] == pytest.approx((0.0, 0.0), abs=0.02)
+
+
+def _sparse_face(rng, length, height, per_m2, hole):
+    """A wall's face along x (y = 0) as a sparse scan sees it: points drawn at random,
+    `per_m2` of them, none inside `hole` — ("square", s0, s1, z0, z1) or ("round", cx, cz, r)."""
+    n = int(per_m2 * length * height)
+    s, z = rng.uniform(0, length, n), rng.uniform(0, height, n)
+    if hole[0] == "square":
+        keep = ~((s > hole[1]) & (s < hole[2]) & (z > hole[3]) & (z < hole[4]))
+    else:
+        keep = np.hypot(s - hole[1], z - hole[2]) > hole[3]
+    return np.c_[s[keep], np.zeros(keep.sum()), z[keep]] + rng.normal(0, 0.003, (keep.sum(), 3))
+
+
+@pytest.mark.parametrize("seed", range(4))
+def test_a_square_hole_in_a_sparse_face_is_a_window_and_a_round_one_is_not(seed):
+    # 150 points per m², at random: a band 4 cm either side of a reading's line holds a
+    # point every 8 cm, so the nearest to the edge lies anywhere within that — three
+    # readings of one edge disagreed by more than the tolerance, and 3 of these 4 scans'
+    # windows were lost; a band wide enough for a point every 3 cm reads them.
+    from model_runtime.refine.holes import wall_holes
+    wall = Wall(0, (0.0, 0.0, 0.0), (4.0, 0.0, 0.0), 2.6)
+    rng = np.random.default_rng(seed)
+    square = _sparse_face(rng, 4.0, 2.6, 150, ("square", 1.4, 2.6, 0.9, 1.9))
+    found = [box for kind, box in wall_holes(PointGrid(square), wall) if kind == "window"]
+    assert len(found) == 1
+    assert found[0][0] == pytest.approx(1.4, abs=0.16) and found[0][1] == pytest.approx(2.6, abs=0.16)
+    round_ = _sparse_face(rng, 4.0, 2.6, 150, ("round", 2.0, 1.4, 0.6))  # a patch the scan missed
+    assert [kind for kind, _ in wall_holes(PointGrid(round_), wall)] == []
+
+
+def test_a_windows_end_column_with_its_gap_below_the_sill_is_no_part_of_it():
+    # The window's right edge (1.85 m) falls inside the face image's column 1.80–1.95 m,
+    # whose longest gap is a stretch the scan missed below the sill: taken into the window,
+    # the box read the face beside the hole as the hole's edge, and no window was found.
+    from model_runtime.refine.holes import wall_holes
+    wall = Wall(0, (0.0, 0.0, 0.0), (2.3, 0.0, 0.0), 3.15)
+    face = _plane_points(np.random.default_rng(3), (0, 0), (2.3, 0), 0.0, 3.15, step=0.078,
+                         holes=[(1.16, 1.85, 1.05, 2.81), (1.80, 1.96, 0.6, 1.05)])
+    found = [box for kind, box in wall_holes(PointGrid(face), wall) if kind == "window"]
+    assert len(found) == 1
+    s0, s1, z0, z1 = found[0]
+    assert s0 == pytest.approx(1.16, abs=0.1) and s1 == pytest.approx(1.85, abs=0.1)
+    assert z0 == pytest.approx(1.05, abs=0.1) and z1 == pytest.approx(2.81, abs=0.1)
