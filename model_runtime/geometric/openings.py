@@ -3,7 +3,8 @@
 The holes are the refinement's (`refine.holes`: a face image's empty runs that go
 through the wall). On a partition the other face must be open there too. Each
 candidate is then fitted exactly as the refinement fits a predicted opening
-(`refine.openings.fit_opening`; a hole from the floor as a door is), and kept only if
+(`refine.openings.fit_opening`; a hole from the floor as a door is; a window's side
+the fit puts far outside its hole goes back onto the hole's), and kept only if
 that finds its edges and the fitted rectangle still has an opening's size: a hole from
 the floor through an outside wall that is no door's size is a window reaching the
 floor. A window through a partition must be fitted surely (PARTITION_WINDOW): rooms
@@ -35,6 +36,7 @@ BELOW_CEILING = 0.1  # m: a window reaching the floor stops at least this far be
 FLOOR_WINDOW_MAX_HEIGHT = 3.5  # m: and is no taller than a storey
 TWIN_REACH = 0.4  # m: an opening seen from both faces of a partition: its two fits' centres are this close
 PARTITION_WINDOW = 0.8  # a window through a partition (rare: rooms have them in outside walls) needs a fit this sure
+SIDE_GROWTH = 0.35  # m: a window's side fitted farther outside its hole's goes back onto the hole's
 MIN_FACE_DENSITY = 10.0  # points per m²: a face seen more sparsely tells nothing of its holes
 
 
@@ -66,6 +68,8 @@ def find_openings(scene: Scene, xyz: np.ndarray) -> Scene:
         wall = walls[attached.wall0_id]
         fit = fit_opening(grid, attached, wall, behind, density[wall.id], level_reach=SEARCH,
                           jamb_reach=HOLE_JAMB_REACH, door_head=True, room_on_left=True)
+        if isinstance(attached, Window):
+            fit = replace(fit, opening=_sides_near_the_hole(fit.opening, attached, wall))
         sized = _as_sized(fit.opening, wall, behind)
         sure = 0.25 * fit.edges_found * fit.emptiness
         if fit.edges_found < 3 or sized is None:
@@ -90,6 +94,25 @@ def find_openings(scene: Scene, xyz: np.ndarray) -> Scene:
                   windows=[replace(o, id=WINDOW_ID_BASE + i) for i, o in enumerate(k for k in kept if isinstance(k, Window))],
                   bboxes=list(scene.bboxes))
     return without_overlaps(found)
+
+
+def _sides_near_the_hole(fitted: Window, hole: Window, wall: Wall) -> Window:
+    """The fitted window with each side that lies more than SIDE_GROWTH outside the hole
+    the face image showed put back on the hole's side. On a sparsely scanned face a
+    stretch beside the window the scan missed reads as part of the window's empty run,
+    while the image took only the columns with wall below the sill (measured on the
+    development scenes: windows +0.006 to +0.029, none lower; its sill and head keep
+    their fit, which a hidden sill lengthens rightly)."""
+    at, _ = geometry.offset_on_wall(fitted.position, wall)
+    centre, _ = geometry.offset_on_wall(hole.position, wall)
+    left, right = at - fitted.width / 2, at + fitted.width / 2
+    hole_left, hole_right = centre - hole.width / 2, centre + hole.width / 2
+    left = hole_left if left < hole_left - SIDE_GROWTH else left
+    right = hole_right if right > hole_right + SIDE_GROWTH else right
+    if (left, right) == (at - fitted.width / 2, at + fitted.width / 2):
+        return fitted
+    x, y = np.array(wall.a[:2]) + geometry.wall_vector(wall)[0] * (left + right) / 2
+    return replace(fitted, position=(float(x), float(y), fitted.position[2]), width=float(right - left))
 
 
 def _as_sized(o, wall: Wall, behind: Wall | None):

@@ -638,3 +638,23 @@ def test_a_wall_behind_a_cabinet_is_fitted_to_its_thin_face_not_the_cabinets_spr
     assert offset_of_nearest_parallel_wall() < 0.03
     monkeypatch.setattr(refine_walls, "THIN", 1e9)  # the tighter fit not preferred: the spread's densest stretch
     assert offset_of_nearest_parallel_wall() > 0.05
+
+
+def test_a_windows_side_fitted_far_outside_its_hole_goes_back_onto_the_holes(tmp_path, monkeypatch):
+    # A generated scene (a development one): beside its 1.42 m window the scan missed the
+    # face below the window's head for 0.66 m, so the window's empty run reaches on past
+    # its jamb to the wall's end; the face image took only the columns with wall below
+    # the sill, and has the window's side.
+    import model_runtime.geometric.openings as openings
+    from model_runtime.pointcloud import write_semidense_csv
+    from model_runtime.predict import predict_scan
+    synth = generate_scene(3_300_017)
+    path = write_semidense_csv(tmp_path / "scan.csv.gz", synth.xyz, synth.inv_dist_std, synth.dist_std)
+
+    def windows_found() -> int:
+        scene, _ = predict_scan(path, method="geometric")
+        return int(np.count_nonzero(score_scene(scene, synth.scene).classes["window"].matched <= 0.05))
+
+    assert windows_found() == 1
+    monkeypatch.setattr(openings, "SIDE_GROWTH", 1e9)  # the fit's sides as they are
+    assert windows_found() == 0
