@@ -112,8 +112,11 @@ def image_holes(face: Face, wall: Wall) -> list[tuple[str, Box]]:
     holes = []
     door_rows = max(1, int(DOOR_MIN_TOP / cell))
     door_cols = ~occupied[:, 1:door_rows].any(1)  # empty from just above the floor to DOOR_MIN_TOP
+    slack = NARROW_SLACK * cell if density * cell ** 2 >= SLACK_MIN_POINTS else 0.0
     for k0, k1 in _runs(door_cols):
         width = (k1 - k0) * cell
+        if width < WINDOW_WIDTH[0] <= width + slack:  # a narrow light from the floor, its edge cells on the face
+            width = WINDOW_WIDTH[0]
         if WINDOW_WIDTH[0] <= width <= WINDOW_WIDTH[1]:
             tops = [np.argmax(occupied[k, door_rows:]) + door_rows if occupied[k, door_rows:].any() else nz
                     for k in range(k0, k1)]
@@ -131,7 +134,6 @@ def image_holes(face: Face, wall: Wall) -> list[tuple[str, Box]]:
         span = _longest_gap(occupied[k], hidden[k])
         if span and (span[1] - span[0]) * cell >= WINDOW_MIN_HEIGHT and span[0] * cell >= 0.2:
             window_cols[k], spans[k] = True, span
-    slack = NARROW_SLACK * cell if density * cell ** 2 >= SLACK_MIN_POINTS else 0.0
     for k0, k1 in _runs(window_cols):
         width = (k1 - k0) * cell
         if not WINDOW_WIDTH[0] <= width + slack and width <= WINDOW_WIDTH[1]:

@@ -455,3 +455,21 @@ def test_a_windows_end_column_with_its_gap_below_the_sill_is_no_part_of_it():
     s0, s1, z0, z1 = found[0]
     assert s0 == pytest.approx(1.16, abs=0.1) and s1 == pytest.approx(1.85, abs=0.1)
     assert z0 == pytest.approx(1.05, abs=0.1) and z1 == pytest.approx(2.81, abs=0.1)
+
+
+def test_a_narrow_light_from_the_floor_is_a_hole_though_the_image_shows_it_two_columns_wide():
+    # A 0.45 m glazed light from the floor to 2.1 m, its jambs through a 0.2 m wall, in a
+    # face of 164 points per m²: the image's cells are 15 cm, and only the two wholly inside
+    # the light are empty (0.30 m, narrower than any window) — the slack a window's run
+    # of empty columns gets (a cell each side) is a hole's from the floor too.
+    from model_runtime.refine.holes import wall_holes
+    rng = np.random.default_rng(4)
+    wall = Wall(0, (0.0, 0.0, 0.0), (4.0, 0.0, 0.0), 2.6)
+    face = _plane_points(rng, (0, 0), (4, 0), 0.0, 2.6, step=0.078, holes=[(1.26, 1.71, -1.0, 2.1)])
+    depth, z = np.meshgrid(np.arange(0.04, 0.2, 0.03), np.arange(0.05, 2.1, 0.03))
+    jambs = [np.c_[np.full(depth.size, x), -depth.ravel(), z.ravel()] for x in (1.26, 1.71)]
+    holes = wall_holes(PointGrid(np.concatenate([face, *jambs])), wall)
+    assert len(holes) == 1
+    kind, (s0, s1, z0, z1) = holes[0]
+    assert kind == "window" and z0 == pytest.approx(0.0, abs=0.01)
+    assert s0 == pytest.approx(1.26, abs=0.16) and s1 == pytest.approx(1.71, abs=0.16)
