@@ -11,7 +11,7 @@ floor. A window through a partition must be fitted surely (PARTITION_WINDOW): ro
 have their windows in outside walls, and a hole through both faces of a partition
 that is no door is more often a stretch of both the scan missed. Of two that overlap,
 a window whose reveal shows its sill stands first (no door has one), then a door,
-then the better fit — so an opening seen from both faces of a partition is one
+then the better fit (of fits equally sure, the larger) — so an opening seen from both faces of a partition is one
 opening, fitted from the face that shows it best. (In a partition the sill does not
 put a window first: there a door is the likelier opening.) numpy only.
 """
@@ -37,6 +37,7 @@ FLOOR_WINDOW_MAX_HEIGHT = 3.5  # m: and is no taller than a storey
 TWIN_REACH = 0.4  # m: an opening seen from both faces of a partition: its two fits' centres are this close
 PARTITION_WINDOW = 0.8  # a window through a partition (rare: rooms have them in outside walls) needs a fit this sure
 SIDE_GROWTH = 0.35  # m: a window's side fitted farther outside its hole's goes back onto the hole's
+SURE_STEP = 0.1  # fits whose confidences round alike are equally sure (measured: dev windows +0.001 to +0.015, doors +0.005)
 MIN_FACE_DENSITY = 10.0  # points per m²: a face seen more sparsely tells nothing of its holes
 
 
@@ -83,8 +84,11 @@ def find_openings(scene: Scene, xyz: np.ndarray) -> Scene:
         openings.append((rank, with_confidence(sized, sure)))
     kept: list = []
     # Of two that overlap, a window in an outside wall whose sill the reveal shows, then a
-    # door (a hole from the floor is the surer sign than a window's), else the surer fit.
-    for _, o in sorted(openings, key=lambda ro: (ro[0], -float(ro[1].extra.get("confidence", 0)))):
+    # door (a hole from the floor is the surer sign than a window's), else the surer fit —
+    # and of fits equally sure (to SURE_STEP), the larger: the whole hole, not a part of it
+    # (the image can split a window into runs its reveal outlines as one).
+    for _, o in sorted(openings, key=lambda ro: (ro[0], -round(float(ro[1].extra.get("confidence", 0)) / SURE_STEP),
+                                                 -ro[1].width * ro[1].height)):
         if _twin(o, kept, walls) is None and not geometry.check_openings(
                 Scene(walls=list(scene.walls), doors=[k for k in kept + [o] if isinstance(k, Door)],
                       windows=[k for k in kept + [o] if isinstance(k, Window)])):

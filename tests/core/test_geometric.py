@@ -640,21 +640,35 @@ def test_a_wall_behind_a_cabinet_is_fitted_to_its_thin_face_not_the_cabinets_spr
     assert offset_of_nearest_parallel_wall() > 0.05
 
 
-def test_a_windows_side_fitted_far_outside_its_hole_goes_back_onto_the_holes(tmp_path, monkeypatch):
-    # A generated scene (a development one): beside its 1.42 m window the scan missed the
-    # face below the window's head for 0.66 m, so the window's empty run reaches on past
-    # its jamb to the wall's end; the face image took only the columns with wall below
-    # the sill, and has the window's side.
-    import model_runtime.geometric.openings as openings
+def _windows_found(tmp_path, seed: int) -> callable:
+    """A function giving how many of generated scene `seed`'s windows the geometric
+    method finds to within 5 cm, read from the dataset's file as `predict` reads it."""
     from model_runtime.pointcloud import write_semidense_csv
     from model_runtime.predict import predict_scan
-    synth = generate_scene(3_300_017)
-    path = write_semidense_csv(tmp_path / "scan.csv.gz", synth.xyz, synth.inv_dist_std, synth.dist_std)
+    synth = generate_scene(seed)
+    path = write_semidense_csv(tmp_path / f"{seed}.csv.gz", synth.xyz, synth.inv_dist_std, synth.dist_std)
 
-    def windows_found() -> int:
+    def found() -> int:
         scene, _ = predict_scan(path, method="geometric")
         return int(np.count_nonzero(score_scene(scene, synth.scene).classes["window"].matched <= 0.05))
+    return found
 
+
+def test_a_windows_side_fitted_far_outside_its_hole_goes_back_onto_the_holes(tmp_path, monkeypatch):
+    # A development scene: beside its 1.42 m window the scan missed the face below the
+    # window's head for 0.66 m, so the window's empty run reaches on past its jamb to the
+    # wall's end; the face image took only the columns with wall below the sill, and has
+    # the window's side.
+    import model_runtime.geometric.openings as openings
+    windows_found = _windows_found(tmp_path, 3_300_017)
     assert windows_found() == 1
     monkeypatch.setattr(openings, "SIDE_GROWTH", 1e9)  # the fit's sides as they are
     assert windows_found() == 0
+
+
+def test_of_two_overlapping_fits_equally_sure_the_larger_stands(tmp_path):
+    # A development scene: its 2.7 m window's face image is two runs of columns (1.76-2.27,
+    # 3.31-4.34 m) while its reveal outlines it whole; all three fits are as sure (0.95),
+    # and the first part fitted stood (4 of the 7 windows found), the whole window
+    # overlapping it left out.
+    assert _windows_found(tmp_path, 3_300_000)() == 5
