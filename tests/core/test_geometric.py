@@ -127,8 +127,8 @@ def test_a_window_through_a_partition_must_be_fitted_surely(monkeypatch):
     assert len(scene.doors) == 1 and len(scene.windows) == 2  # cut square through both faces: sure enough
     inner = next(w for w in scene.windows if w.position[0] > 3.9)
     assert float(inner.extra["confidence"]) >= openings.PARTITION_WINDOW
-    monkeypatch.setattr(openings, "PARTITION_WINDOW", float(inner.extra["confidence"]) + 0.01)
-    scene, _ = reconstruct(xyz)  # the same fit, short of the bar: the outside wall's window alone stands
+    monkeypatch.setattr(openings, "PARTITION_WINDOW", 1.01)  # a bar no fit reaches (a confidence is at most 1)
+    scene, _ = reconstruct(xyz)  # the same fits, short of the bar: the outside wall's window alone stands
     assert len(scene.doors) == 1 and [round(w.position[1], 2) for w in scene.windows] == [0.0]
 
 
