@@ -40,6 +40,8 @@ SLACK_MIN_POINTS = 1.0  # expected points per cell, at least, for the slack: spa
 FRAMED = 0.4  # share of the ring of cells around a window's hole that must have points
 SHADOW = 0.5  # a hole whose cells are this often covered by points in front of the wall is hidden, not open
 FRONT = (0.05, 1.2)  # m in front of the face (into the room) that can hide it
+LOW_PART, HIGH_PART = 1.0, 0.5  # m: a door-sized hole from the floor hidden in its lowest metre…
+HIGH_CLEAR = 0.35  # …but in under this share of its top half metre is a window over furniture, no door
 REVEAL_MIN = 8  # points
 REVEAL_BIN = 0.05  # m: resolution along the wall of the points behind its face
 BEHIND_CELL = 0.2  # m: squares of a wall's area counted as having points behind its face or not
@@ -123,7 +125,10 @@ def image_holes(face: Face, wall: Wall) -> list[tuple[str, Box]]:
             top = float(median(tops)) * cell
             box = (k0 * cell, k1 * cell, base, base + top)
             kind = floor_hole_kind(width, top - cell)  # the image's top is a cell coarse
-            # An open leaf can stand in front of a door, so what hides a door is not asked: its reveal is.
+            # An open leaf can stand in front of a door, so what hides a door is not asked (its
+            # reveal is) — unless only its lower part is hidden: furniture under a window.
+            if kind == "door" and _hidden_below_only(hidden, k0, k1, int(top / cell), cell):
+                continue
             if kind and top < wall.height - 0.02 and (_revealed(s, z, d, *box) or _square_cut(s[on], z[on], *box, door=True)):
                 holes.append((kind, box))
     window_cols = np.zeros(nu, bool)
@@ -154,6 +159,17 @@ def image_holes(face: Face, wall: Wall) -> list[tuple[str, Box]]:
                 and (_revealed(s, z, d, *box) or _square_cut(s[on], z[on], *box)):
             holes.append(("window", box))
     return holes
+
+
+def _hidden_below_only(hidden: np.ndarray, k0: int, k1: int, top_row: int, cell: float) -> bool:
+    """Whether something in front hides the columns [k0, k1) of a hole from the floor in
+    its lowest LOW_PART (SHADOW of those cells) but not in its top HIGH_PART (under
+    HIGH_CLEAR of them): furniture standing under a window, the wall behind it unseen,
+    makes the window look as if it reached the floor; a door's open leaf stands as
+    high as the door."""
+    low = hidden[k0:k1, 1:max(2, int(LOW_PART / cell))]
+    high = hidden[k0:k1, max(1, top_row - int(HIGH_PART / cell)):top_row]
+    return low.size > 0 and high.size > 0 and low.mean() >= SHADOW and high.mean() < HIGH_CLEAR
 
 
 def _quantile(values: list, q: float) -> float:

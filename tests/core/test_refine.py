@@ -473,3 +473,25 @@ def test_a_narrow_light_from_the_floor_is_a_hole_though_the_image_shows_it_two_c
     kind, (s0, s1, z0, z1) = holes[0]
     assert kind == "window" and z0 == pytest.approx(0.0, abs=0.01)
     assert s0 == pytest.approx(1.26, abs=0.16) and s1 == pytest.approx(1.71, abs=0.16)
+
+
+def test_a_window_over_furniture_that_hides_the_wall_below_it_is_no_door():
+    # The box room's south wall with a 0.9 m window (s 1.5…2.4, z 1.0…2.1) and its reveal;
+    # a cabinet 1 m high and 0.4 m deep stands against it, so the face below the sill was
+    # never seen: the hole looks as if it reached the floor, a door's size. Its lower metre is
+    # hidden, its top is not: a window over furniture (found from its reveal). A door's
+    # open leaf hides it all.
+    from model_runtime.refine.holes import wall_holes
+    rng = np.random.default_rng(11)
+    xyz, walls = _box_room(rng, door=(1.5, 2.4, -1.0, 2.1))
+    front = _plane_points(rng, (1.3, 0.4), (2.6, 0.4), 0.0, 1.0)
+    gx, gy = (g.ravel() for g in np.meshgrid(np.arange(1.3, 2.6, 0.02), np.arange(0.06, 0.4, 0.02)))
+    top = np.c_[gx, gy, np.full(len(gx), 1.0)]
+    dz, dd = (g.ravel() for g in np.meshgrid(np.arange(1.0, 2.1, 0.03), np.arange(0.04, 0.2, 0.03)))
+    jambs = np.r_[np.c_[np.full(len(dz), 1.5), -dd, dz], np.c_[np.full(len(dz), 2.4), -dd, dz]]
+    ds, dd = (g.ravel() for g in np.meshgrid(np.arange(1.5, 2.4, 0.03), np.arange(0.04, 0.2, 0.03)))
+    sill_and_head = np.r_[np.c_[ds, -dd, np.full(len(ds), 1.0)], np.c_[ds, -dd, np.full(len(ds), 2.1)]]
+    holes = wall_holes(PointGrid(np.concatenate([xyz, front, top, jambs, sill_and_head])), walls[0])
+    assert [kind for kind, _ in holes] == ["window"]  # from its reveal
+    grid, walls, _ = _door_with_open_leaf(np.random.default_rng(7), 15)
+    assert "door" in [kind for kind, _ in wall_holes(grid, walls[0])]
