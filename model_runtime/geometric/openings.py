@@ -27,7 +27,7 @@ from .. import geometry
 from ..language import DOOR_ID_BASE, WINDOW_ID_BASE, Door, Scene, Wall, Window
 from ..refine import with_confidence
 from ..refine.grid import PointGrid
-from ..refine.holes import (OPEN_SHARE, WINDOW_MIN_HEIGHT, WINDOW_WIDTH, box_shape,
+from ..refine.holes import (OPEN_SHARE, WINDOW_WIDTH, box_shape,
                             densities, face_density, face_points, floor_hole_kind, wall_holes)
 from ..refine.openings import FACE_BAND, HOLE_JAMB_REACH, REVEAL_DEPTH, SEARCH, fit_opening
 
@@ -36,6 +36,8 @@ BELOW_CEILING = 0.1  # m: a window reaching the floor stops at least this far be
 FLOOR_WINDOW_MAX_HEIGHT = 3.5  # m: and is no taller than a storey
 TWIN_REACH = 0.4  # m: an opening seen from both faces of a partition: its two fits' centres are this close
 PARTITION_WINDOW = 0.8  # a window through a partition (rare: rooms have them in outside walls) needs a fit this sure
+FITTED_MIN_HEIGHT = 0.3  # m: a fitted window as low as this stands (the image asks a gap of 0.35 m, a cell coarse;
+# a fit onto a low window's sill and head reads it a few cm lower. Measured: dev windows +0.004 to +0.006)
 SIDE_GROWTH = 0.35  # m: a window's side fitted farther outside its hole's goes back onto the hole's
 SURE_STEP = 0.1  # fits whose confidences round alike are equally sure (measured: dev windows +0.001 to +0.015, doors +0.005)
 MIN_FACE_DENSITY = 10.0  # points per m²: a face seen more sparsely tells nothing of its holes
@@ -127,7 +129,7 @@ def _as_sized(o, wall: Wall, behind: Wall | None):
     — if it stops below the ceiling and is at most a storey tall: a gap the wall's whole
     height, or a double-height room's, is a stretch of wall the scan missed."""
     if isinstance(o, Window):
-        return o if WINDOW_WIDTH[0] <= o.width <= WINDOW_WIDTH[1] and o.height >= WINDOW_MIN_HEIGHT else None
+        return o if WINDOW_WIDTH[0] <= o.width <= WINDOW_WIDTH[1] and o.height >= FITTED_MIN_HEIGHT else None
     kind = floor_hole_kind(o.width, o.height)
     if kind == "door":
         return o

@@ -672,3 +672,14 @@ def test_of_two_overlapping_fits_equally_sure_the_larger_stands(tmp_path):
     # and the first part fitted stood (4 of the 7 windows found), the whole window
     # overlapping it left out.
     assert _windows_found(tmp_path, 3_300_000)() == 5
+
+
+def test_a_low_window_fitted_a_little_under_the_images_least_height_stands(tmp_path, monkeypatch):
+    # A development scene with a 1.2 × 0.36 m window: the face image shows its hole 0.36 m
+    # high, the fit onto its sill and head 0.34 m — under the 0.35 m the image asks for,
+    # and it was dropped as no window's size.
+    import model_runtime.geometric.openings as openings
+    windows_found = _windows_found(tmp_path, 3_100_002)
+    assert windows_found() == 9
+    monkeypatch.setattr(openings, "FITTED_MIN_HEIGHT", 0.35)
+    assert windows_found() == 8
