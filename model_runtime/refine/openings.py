@@ -34,6 +34,8 @@ REVEAL_SURFACE_SPREAD = 0.3  # share of the hole's width (for a jamb, of its mid
 SILL_ABOVE_FLOOR = 0.15  # m: a reveal's surface this far above the floor at a hole's bottom is a sill
 LEVEL_REACH = 0.3  # m: how far from a guessed opening's bottom and top its sill and head may be read
 REVEAL_SIDE_REACH = 0.15  # m: how far from the face's edge a jamb may be
+JAMB_DEPTH_SPREAD = 0.04  # m: a window's jamb spreads this far through the wall (measured: dev windows -0.005 to +0.019, doors
+# lose up to 0.012 with it: a door's frame lines its jambs)
 HOLE_JAMB_REACH = 0.45  # m: how far outside a hole's face edge its jamb may be, where the hole was outlined by its reveal
 JAMB_BAND = 0.04  # m: a door's jamb points lie this close to its edge
 BEYOND_FLOOR = 0.08  # m: points this close above the floor beyond a doorway are the next room's floor
@@ -144,6 +146,8 @@ def fit_opening(grid: PointGrid, opening: Opening, wall: Wall, behind: Wall | No
     # hole close to a face, and narrows its empty run there.
     middle = reveal & (z > centre_z - height / 4) & (z < centre_z + height / 4)
     jambs = _surfaces(s[middle], z[middle], centre_z - height / 4, centre_z + height / 4)
+    if not is_door:  # a window's glazing frame is a plane parallel to the face: its bars are no jambs
+        jambs = _through_the_wall(jambs, s[middle], np.abs(d[middle]))
     left, right, moved = _nearest(jambs, left, right, REVEAL_SIDE_REACH, jamb_reach)
     found += 0 if sides else sum(moved)
 
@@ -191,6 +195,19 @@ def fit_opening(grid: PointGrid, opening: Opening, wall: Wall, behind: Wall | No
     refined = replace(opening, position=(float(xy[0]), float(xy[1]), float((bottom + top) / 2)),
                       width=float(right - left), height=float(top - bottom))
     return OpeningFit(refined, found, emptiness, sill_seen)
+
+
+def _through_the_wall(jambs: list[float], along: np.ndarray, depth: np.ndarray) -> list[float]:
+    """The jambs whose points spread JAMB_DEPTH_SPREAD or more through the wall (from
+    their 10th to 90th percentile of depth): a jamb is a surface across the wall's
+    depth, while the bars of a glazing frame set into the reveal all stand at one
+    depth — taken for the jambs, they narrowed windows by the frame's width."""
+    kept = []
+    for x in jambs:
+        at = depth[np.abs(along - x) < REVEAL_SURFACE_BAND]
+        if len(at) >= 2 and float(np.quantile(at, 0.9) - np.quantile(at, 0.1)) >= JAMB_DEPTH_SPREAD:
+            kept.append(x)
+    return kept
 
 
 def _depth_to_a_room_beyond(s, d, z, left: float, right: float, base: float) -> float:

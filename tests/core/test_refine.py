@@ -495,3 +495,25 @@ def test_a_window_over_furniture_that_hides_the_wall_below_it_is_no_door():
     assert [kind for kind, _ in holes] == ["window"]  # from its reveal
     grid, walls, _ = _door_with_open_leaf(np.random.default_rng(7), 15)
     assert "door" in [kind for kind, _ in wall_holes(grid, walls[0])]
+
+
+def test_a_windows_jambs_are_read_through_the_wall_not_on_its_glazing_frame():
+    # A 1.2 × 1.0 m window (s 1.5…2.7, z 1.0…2.0) in a 20 cm deep wall, its jambs across
+    # the depth and its glazing frame 12 cm in, its bars 6 cm wide (a semi-dense scan sees
+    # a frame mostly at its rims: here, the bars' inner rims); a few stray points in the
+    # face's band 5 cm inside each jamb end the face's empty run there, and the frame's
+    # rims, 6 cm inside, are nearer that than the jambs — but all at one depth.
+    from model_runtime.refine.holes import face_density, face_points
+    from model_runtime.refine.openings import fit_opening
+    rng = np.random.default_rng(12)
+    xyz, walls = _box_room(rng, door=(1.5, 2.7, 1.0, 2.0))
+    dz, dd = (g.ravel() for g in np.meshgrid(np.arange(1.0, 2.0, 0.03), np.arange(0.04, 0.2, 0.03)))
+    jambs = np.r_[np.c_[np.full(len(dz), 1.5), -dd, dz], np.c_[np.full(len(dz), 2.7), -dd, dz]]
+    rz = np.arange(1.0, 2.0, 0.01)
+    rims = np.r_[np.c_[np.full(len(rz), 1.56), np.full(len(rz), -0.12), rz], np.c_[np.full(len(rz), 2.64), np.full(len(rz), -0.12), rz]]
+    stray = np.array([[x, 0.0, z] for x in (1.55, 2.65) for z in (1.3, 1.45, 1.5, 1.55, 1.7)])
+    xyz = np.r_[xyz, jambs, rims, stray] + rng.normal(0, 0.003, (len(xyz) + len(jambs) + len(rims) + len(stray), 3))
+    grid = PointGrid(xyz)
+    predicted = Window(2000, 0, -1, (2.1, 0.0, 1.5), 1.1, 1.0)
+    window = fit_opening(grid, predicted, walls[0], None, face_density(face_points(grid, walls[0]), walls[0])).opening
+    assert window.width == pytest.approx(1.2, abs=0.02) and window.position[0] == pytest.approx(2.1, abs=0.01)
