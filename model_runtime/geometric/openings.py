@@ -11,9 +11,10 @@ floor. A window through a partition must be fitted surely (PARTITION_WINDOW): ro
 have their windows in outside walls, and a hole through both faces of a partition
 that is no door is more often a stretch of both the scan missed. Of two that overlap,
 a window whose reveal shows its sill stands first (no door has one), then a door,
-then the better fit (of fits equally sure, the larger) — so an opening seen from both faces of a partition is one
-opening, fitted from the face that shows it best. (In a partition the sill does not
-put a window first: there a door is the likelier opening.) numpy only.
+then the better fit (of fits equally sure, the larger) — so an opening seen from both
+faces of a partition is one opening, fitted from the face that shows it best. (In a
+partition the sill does not put a window first: there a door is the likelier
+opening.) numpy only.
 """
 
 from __future__ import annotations
@@ -104,11 +105,11 @@ def find_openings(scene: Scene, xyz: np.ndarray) -> Scene:
 
 def _sides_near_the_hole(fitted: Window, hole: Window, wall: Wall) -> Window:
     """The fitted window with each side that lies more than SIDE_GROWTH outside the hole
-    the face image showed put back on the hole's side. On a sparsely scanned face a
-    stretch beside the window the scan missed reads as part of the window's empty run,
-    while the image took only the columns with wall below the sill (measured on the
-    development scenes: windows +0.006 to +0.029, none lower; its sill and head keep
-    their fit, which a hidden sill lengthens rightly)."""
+    the face image showed put back on the hole's side: a stretch of face beside the
+    window that the scan missed reads as part of the window's empty run, while the image
+    took only the columns with wall below the sill (measured on the development scenes:
+    windows +0.006 to +0.029, none lower; held to the hole as well, the sill and head
+    lost up to 0.01 — a sill hidden by furniture is read lower by the fit, rightly)."""
     at, _ = geometry.offset_on_wall(fitted.position, wall)
     centre, _ = geometry.offset_on_wall(hole.position, wall)
     left, right = at - fitted.width / 2, at + fitted.width / 2
