@@ -205,7 +205,7 @@ def _through_the_wall(jambs: list[float], along: np.ndarray, depth: np.ndarray) 
     kept = []
     for x in jambs:
         at = depth[np.abs(along - x) < REVEAL_SURFACE_BAND]
-        if len(at) >= 2 and float(np.quantile(at, 0.9) - np.quantile(at, 0.1)) >= JAMB_DEPTH_SPREAD:
+        if len(at) >= 2 and float(np.ptp(np.quantile(at, (0.1, 0.9)))) >= JAMB_DEPTH_SPREAD:
             kept.append(x)
     return kept
 
