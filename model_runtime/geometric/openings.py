@@ -9,7 +9,10 @@ that finds its edges and the fitted rectangle still has an opening's size: a hol
 the floor through an outside wall that is no door's size is a window reaching the
 floor. A window through a partition must be fitted surely (PARTITION_WINDOW): rooms
 have their windows in outside walls, and a hole through both faces of a partition
-that is no door is more often a stretch of both the scan missed. Of two that overlap,
+that is no door is more often a stretch of both the scan missed. Whether an opening
+is in a partition is read where it is: a wall can be a partition's face along one
+stretch and an outside wall along the next (a window there must be fitted a little
+surer than one in a wall with no partition face at all). Of two that overlap,
 a window whose reveal shows its sill stands first (no door has one), then a door,
 then the better fit (of fits equally sure, the larger) — so an opening seen from both
 faces of a partition is one opening, fitted from the face that shows it best. (In a
@@ -35,8 +38,10 @@ from ..refine.openings import FACE_BAND, HOLE_JAMB_REACH, REVEAL_DEPTH, SEARCH, 
 PARTITION_DEPTH = 0.4  # m: a parallel wall this close behind a face is the partition's other face
 BELOW_CEILING = 0.1  # m: a window reaching the floor stops at least this far below the ceiling
 FLOOR_WINDOW_MAX_HEIGHT = 3.5  # m: and is no taller than a storey
+PARTITION_COVER = 0.5  # share of an opening's width a face behind must cover for the opening to be in a partition
 TWIN_REACH = 0.4  # m: an opening seen from both faces of a partition: its two fits' centres are this close
 PARTITION_WINDOW = 0.8  # a window through a partition (rare: rooms have them in outside walls) needs a fit this sure
+PARTLY_PARTITION_WINDOW = 0.6  # …and one beside it, in a wall that is a partition along another stretch, this sure
 FITTED_MIN_HEIGHT = 0.3  # m: a fitted window as low as this stands (the image asks a gap of 0.35 m, a cell coarse;
 # a fit onto a low window's sill and head reads it a few cm lower. Measured: dev windows +0.004 to +0.006)
 SIDE_GROWTH = 0.35  # m: a window's side fitted farther outside its hole's goes back onto the hole's
@@ -49,15 +54,14 @@ def find_openings(scene: Scene, xyz: np.ndarray) -> Scene:
     grid = PointGrid(xyz)
     candidates: list = []
     density = {}  # points per m² on each wall's face
-    partition = {}  # whether each wall is a face of a partition
+    behind_spans = {}  # each wall's partition faces behind it: (offset, where along it they begin, end)
     for wall in scene.walls:
         face = face_points(grid, wall)
         density[wall.id] = face_density(face, wall)
         holes = wall_holes(grid, wall, face)  # where the image and a reveal find one window, the better fit stands
-        behind = _faces_behind(wall, scene.walls)
-        partition[wall.id] = bool(behind)
+        behind = behind_spans[wall.id] = _faces_behind(wall, scene.walls)
         if behind:
-            holes = [(kind, box) for kind, box in holes if not any(_closed_at(face, d, box) for d in behind)]
+            holes = [(kind, box) for kind, box in holes if not any(_closed_at(face, d, box) for d, _, _ in behind)]
         for kind, box in holes:
             from_floor = box[2] <= geometry.wall_base(wall) + 1e-6  # fitted as a door is: its bottom is the floor
             cls, base = (Door, DOOR_ID_BASE) if kind == "door" or from_floor else (Window, WINDOW_ID_BASE)
@@ -78,11 +82,12 @@ def find_openings(scene: Scene, xyz: np.ndarray) -> Scene:
         sure = 0.25 * fit.edges_found * fit.emptiness
         if fit.edges_found < 3 or sized is None:
             continue
-        if isinstance(sized, Window) and partition[wall.id] and sure < PARTITION_WINDOW:
+        in_partition = _in_partition(sized, wall, behind_spans[wall.id])
+        if isinstance(sized, Window) and sure < _window_needs(in_partition, bool(behind_spans[wall.id])):
             continue
         # A window with its sill seen stands first (no door has one) — in an outside wall: in a
         # partition a door is the likelier opening, and what looks like a sill above it a head.
-        sill_first = isinstance(sized, Window) and fit.sill_seen and not partition[wall.id]
+        sill_first = isinstance(sized, Window) and fit.sill_seen and not in_partition
         rank = 0 if sill_first else (1 if isinstance(sized, Door) else 2)
         openings.append((rank, with_confidence(sized, sure)))
     kept: list = []
@@ -146,10 +151,11 @@ def _as_sized(o, wall: Wall, behind: Wall | None):
     return None
 
 
-def _faces_behind(wall: Wall, walls: list[Wall]) -> list[float]:
-    """The offsets (negative: behind the face) of the other faces of the partition this
-    wall is a face of: parallel walls within PARTITION_DEPTH behind it, overlapping it.
-    In plain floats (`geometry.plain_direction`, `plain_offset`): this runs for every pair of walls."""
+def _faces_behind(wall: Wall, walls: list[Wall]) -> list[tuple[float, float, float]]:
+    """(offset, s0, s1) of the other faces of the partition this wall is a face of:
+    parallel walls within PARTITION_DEPTH behind it (offset negative: behind the face),
+    overlapping it from s0 to s1 along it. In plain floats (`geometry.plain_direction`,
+    `plain_offset`): this runs for every pair of walls."""
     ux, uy, length = geometry.plain_direction(wall)
     parallel = math.sin(geometry.PARALLEL_TOL)
     found = []
@@ -161,8 +167,26 @@ def _faces_behind(wall: Wall, walls: list[Wall]) -> list[float]:
             continue
         (sa, da, _), (sb, db, _) = geometry.plain_offset(other.a, wall), geometry.plain_offset(other.b, wall)
         if -PARTITION_DEPTH < (da + db) / 2 < -REVEAL_DEPTH[0] and min(sa, sb) < length and max(sa, sb) > 0:
-            found.append((da + db) / 2)
+            found.append(((da + db) / 2, max(min(sa, sb), 0.0), min(max(sa, sb), length)))
     return found
+
+
+def _window_needs(in_partition: bool, partly_partition: bool) -> float:
+    """How sure a window's fit must be to stand: through a partition, PARTITION_WINDOW; in
+    a wall that is a partition's face elsewhere along it, PARTLY_PARTITION_WINDOW (such a
+    wall is more often inside the home than out; measured on the development scenes:
+    windows +0.004 over the four sets, where holding the whole wall to PARTITION_WINDOW
+    lost the windows of outside walls that meet a partition's end); else any fit."""
+    return PARTITION_WINDOW if in_partition else (PARTLY_PARTITION_WINDOW if partly_partition else 0.0)
+
+
+def _in_partition(o, wall: Wall, behind: list[tuple[float, float, float]]) -> bool:
+    """Whether the opening lies where its wall is a face of a partition: a face behind
+    covers at least PARTITION_COVER of its width. A wall can be a partition along part of
+    its length and an outside wall along the rest, where its windows are."""
+    at, _ = geometry.offset_on_wall(o.position, wall)
+    lo, hi = at - o.width / 2, at + o.width / 2
+    return any(min(hi, s1) - max(lo, s0) >= PARTITION_COVER * o.width for _, s0, s1 in behind)
 
 
 def _closed_at(face, offset: float, box) -> bool:

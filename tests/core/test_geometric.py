@@ -132,6 +132,44 @@ def test_a_window_through_a_partition_must_be_fitted_surely(monkeypatch):
     assert len(scene.doors) == 1 and [round(w.position[1], 2) for w in scene.windows] == [0.0]
 
 
+def _room_beside_half_a_wall(rng, window=(2.0, 2.6, 1.0, 1.8)):
+    """A 4 × 3 m room and a 3 × 1.5 m one beside it, a 0.15 m partition at x = 4…4.15
+    along y = 0…1.5 only: the first room's east wall is that partition's face there and
+    an outside wall beyond, where it has a window (y0, y1, z0, z1) with its reveal through
+    the wall (x = 4…4.2); ceiling 2.6 m."""
+    h = 2.6
+    parts = []
+    for corners, window_face in ((((0, 0), (4, 0), (4, 3), (0, 3)), 1), (((4.15, 0), (7.15, 0), (7.15, 1.5), (4.15, 1.5)), None)):
+        for k in range(4):
+            parts.append(_face(rng, corners[k], corners[(k + 1) % 4], 0.0, h, holes=[window] if k == window_face else []))
+        (x0, y0), (x1, y1) = corners[0], corners[2]
+        gx, gy = (g.ravel() for g in np.meshgrid(np.arange(x0 + 0.05, x1 - 0.05, 0.06), np.arange(y0 + 0.05, y1 - 0.05, 0.06)))
+        parts += [np.c_[gx, gy, np.full(len(gx), z)] for z in (0.0, h)]
+    y0, y1, z0, z1 = window
+    d = np.arange(0.0, 0.2, 0.02)
+    s, dd = (g.ravel() for g in np.meshgrid(np.arange(y0, y1, 0.02), d))
+    z, dz = (g.ravel() for g in np.meshgrid(np.arange(z0, z1, 0.02), d))
+    reveal = np.concatenate([np.c_[4 + dd, s, np.full(len(s), zz)] for zz in (z0, z1)]
+                            + [np.c_[4 + dz, np.full(len(z), yy), z] for yy in (y0, y1)])
+    return np.concatenate(parts + [reveal + rng.normal(0, 0.003, reveal.shape)])
+
+
+def test_a_window_beside_a_partition_is_held_to_the_bar_of_a_wall_that_is_partly_one(monkeypatch):
+    import model_runtime.geometric.openings as openings
+    xyz = _room_beside_half_a_wall(np.random.default_rng(0))
+    scene, _ = reconstruct(xyz)
+    assert len(scene.windows) == 1
+    window = scene.windows[0]
+    assert window.position[0] == pytest.approx(4.0, abs=0.02) and window.position[1] == pytest.approx(2.3, abs=0.03)
+    assert window.width == pytest.approx(0.6, abs=0.04) and window.height == pytest.approx(0.8, abs=0.04)
+    monkeypatch.setattr(openings, "PARTITION_WINDOW", 1.01)  # a bar no fit reaches…
+    scene, _ = reconstruct(xyz)
+    assert len(scene.windows) == 1  # …but the window is not where its wall is the partition's face
+    monkeypatch.setattr(openings, "PARTLY_PARTITION_WINDOW", 1.01)
+    scene, _ = reconstruct(xyz)
+    assert scene.windows == []  # held to the bar of a wall that is a partition elsewhere along it
+
+
 @pytest.mark.parametrize("x0, x1, z1", [(1.4, 1.9, 2.2), (1.4, 2.4, 2.45)])
 def test_a_hole_from_the_floor_too_narrow_or_too_tall_for_a_door_is_a_window(x0, x1, z1):
     scene, _ = reconstruct(_two_rooms(np.random.default_rng(0), window=(x0, x1, 0.0, z1)))
