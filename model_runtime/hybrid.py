@@ -17,8 +17,8 @@ onto those lines, so it is as exact there, and the geometric method's extra wall
 steps it took around furniture standing against a wall. The network's scene then takes in
 the geometric walls it missed that the points show (confidence at least CLEAR, not
 along a wall of its own), and carries the geometric method's doors and windows where
-they fit its walls, each on one parallel to the wall it was found in (the network
-places few openings yet). Otherwise the geometric scene stands: where both explain
+they fit its walls, each on one parallel to the wall it was found in, a door through
+two of them centred between them (the network places few openings yet). Otherwise the geometric scene stands: where both explain
 the points equally, the one read from the points is the exact one — but a geometric
 wall the points barely show (confidence at most WEAK: a sparse far wall, a partition
 read on its far face) is moved onto the network's wall of the same room side where
@@ -210,7 +210,8 @@ def _with_walls_it_missed(network: Scene, geometric: Scene) -> Scene:
 def _with_openings_of(network: Scene, geometric: Scene) -> Scene:
     """The network's walls with the geometric method's doors and windows on them, each on
     a network wall parallel to the wall it was found in (an opening's rectangle stands
-    along its wall: on a wall at another angle it would be turned off its hole)."""
+    along its wall: on a wall at another angle it would be turned off its hole), a door
+    through two of them centred between them."""
     if not geometric.openings:
         return network
     walls = geometric.wall_by_id()
@@ -219,6 +220,23 @@ def _with_openings_of(network: Scene, geometric: Scene) -> Scene:
         found_in = walls.get(o.wall0_id)
         along = [w for w in network.walls if found_in is None or geometry.are_parallel(w, found_in)]
         moved.append(geometry.attach_opening(replace(o, wall0_id=-1, wall1_id=-1), along))
-    moved = [o for o in moved if o is not None]
+    by_id = network.wall_by_id()
+    moved = [_between_its_walls(o, by_id) for o in moved if o is not None]
     return without_overlaps(Scene(walls=list(network.walls), doors=[o for o in moved if isinstance(o, Door)],
                                   windows=[o for o in moved if not isinstance(o, Door)], bboxes=list(network.bboxes)))
+
+
+def _between_its_walls(o, walls: dict[int, Wall]):
+    """A door through two walls moved across onto the line midway between them, as the
+    dataset writes a door between two rooms: the geometric method may have found it on
+    the one face of a partition it read, where the network reads both. (The second wall
+    is at most MAX_OPENING_OFFSET from the door: `geometry.attach_opening`.)"""
+    if not isinstance(o, Door) or o.wall0_id not in walls or o.wall1_id not in walls:
+        return o
+    first, second = walls[o.wall0_id], walls[o.wall1_id]
+    u0, u1 = geometry.wall_vector(first)[0], geometry.wall_vector(second)[0]
+    n0, n1 = np.array([-u0[1], u0[0]]), np.array([-u1[1], u1[0]])
+    at, across_second = geometry.offset_on_wall(o.position, first)[1], geometry.offset_on_wall(o.position, second)[1]
+    shift = (at - across_second * float(n1 @ n0)) / 2 - at  # to the middle of the second wall's line and the first's
+    x, y = np.array(o.position[:2]) + shift * n0
+    return replace(o, position=(float(x), float(y), o.position[2]))

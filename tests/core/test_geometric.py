@@ -318,6 +318,25 @@ def test_hybrid_puts_the_geometric_openings_on_the_networks_walls():
     assert choose(network, across)[0].windows == []
 
 
+def test_hybrid_centres_a_door_between_the_two_network_walls_it_goes_through():
+    from model_runtime.language import Door
+
+    # The network reads both faces of a partition, 0.2 m apart; the geometric method read
+    # one face only and found the door on it.
+    network = Scene(walls=[_wall(0, (0, 0), (4, 0), 0.9), _wall(1, (4, 0.2), (0, 0.2), 0.9), _wall(2, (4, 0), (4, 3), 0.9)])
+    found = Scene(walls=[_wall(5, (0, 0.0), (4, 0.0), 0.5)], doors=[Door(1000, 5, -1, (2.0, 0.0, 1.0), 0.9, 2.0)])
+    chosen, info = choose(network, found)
+    assert info["chosen"] == "network" and len(chosen.doors) == 1
+    door = chosen.doors[0]
+    assert {door.wall0_id, door.wall1_id} == {0, 1}
+    assert door.position == pytest.approx((2.0, 0.1, 1.0))  # on the partition's centre line
+    assert (door.width, door.height) == (0.9, 2.0)
+    # With no second wall near (an outside door, or the network's other face 1 m off), it stays.
+    apart = Scene(walls=[network.walls[0], _wall(1, (4, 1.0), (0, 1.0), 0.9), network.walls[2]])
+    chosen, _ = choose(apart, found)
+    assert [(d.wall1_id, d.position) for d in chosen.doors] == [(-1, (2.0, 0.0, 1.0))]
+
+
 def test_hybrid_adds_the_walls_the_network_missed_that_the_points_show():
     from model_runtime.language import Window
 
