@@ -17,8 +17,9 @@ onto those lines, so it is as exact there, and the geometric method's extra wall
 steps it took around furniture standing against a wall. The network's scene then takes in
 the geometric walls it missed that the points show (confidence at least CLEAR, not
 along a wall of its own), and carries the geometric method's doors and windows where
-they fit its walls, each on one parallel to the wall it was found in, a door through
-two of them centred between them (the network places few openings yet). Otherwise the geometric scene stands: where both explain
+they fit its walls, each on one parallel to the wall it was found in, a door it found
+on one face only that goes through two of them centred between them (the network
+places few openings yet). Otherwise the geometric scene stands: where both explain
 the points equally, the one read from the points is the exact one — but a geometric
 wall the points barely show (confidence at most WEAK: a sparse far wall, a partition
 read on its far face) is moved onto the network's wall of the same room side where
@@ -211,17 +212,19 @@ def _with_openings_of(network: Scene, geometric: Scene) -> Scene:
     """The network's walls with the geometric method's doors and windows on them, each on
     a network wall parallel to the wall it was found in (an opening's rectangle stands
     along its wall: on a wall at another angle it would be turned off its hole), a door
-    through two of them centred between them."""
+    it found on one face only that goes through two of them centred between them."""
     if not geometric.openings:
         return network
-    walls = geometric.wall_by_id()
+    walls, by_id = geometric.wall_by_id(), network.wall_by_id()
     moved = []
     for o in geometric.openings:
         found_in = walls.get(o.wall0_id)
         along = [w for w in network.walls if found_in is None or geometry.are_parallel(w, found_in)]
-        moved.append(geometry.attach_opening(replace(o, wall0_id=-1, wall1_id=-1), along))
-    by_id = network.wall_by_id()
-    moved = [_between_its_walls(o, by_id) for o in moved if o is not None]
+        attached = geometry.attach_opening(replace(o, wall0_id=-1, wall1_id=-1), along)
+        # A door the geometric method found through both faces of a partition is already
+        # on its centre line, read from the points; one it found on a single face is not.
+        moved.append(attached if attached is None or o.wall1_id != -1 else _between_its_walls(attached, by_id))
+    moved = [o for o in moved if o is not None]
     return without_overlaps(Scene(walls=list(network.walls), doors=[o for o in moved if isinstance(o, Door)],
                                   windows=[o for o in moved if not isinstance(o, Door)], bboxes=list(network.bboxes)))
 

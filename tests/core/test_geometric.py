@@ -1,6 +1,7 @@
 """The model-free method: rooms, walls and openings from the points alone; and the hybrid rule."""
 
 import math
+from dataclasses import replace
 
 import numpy as np
 import pytest
@@ -331,6 +332,10 @@ def test_hybrid_centres_a_door_between_the_two_network_walls_it_goes_through():
     assert {door.wall0_id, door.wall1_id} == {0, 1}
     assert door.position == pytest.approx((2.0, 0.1, 1.0))  # on the partition's centre line
     assert (door.width, door.height) == (0.9, 2.0)
+    # One the geometric method found through both faces is on their centre line already, read from the points.
+    both = Scene(walls=[*found.walls, _wall(6, (4, 0.16), (0, 0.16), 0.5)], doors=[replace(found.doors[0], wall1_id=6, position=(2.0, 0.08, 1.0))])
+    chosen, info = choose(network, both)
+    assert info["chosen"] == "network" and [d.position for d in chosen.doors] == [(2.0, 0.08, 1.0)]
     # With no second wall near (an outside door, or the network's other face 1 m off), it stays.
     apart = Scene(walls=[network.walls[0], _wall(1, (4, 1.0), (0, 1.0), 0.9), network.walls[2]])
     chosen, _ = choose(apart, found)
