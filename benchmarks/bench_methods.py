@@ -1,7 +1,7 @@
 """The three methods side by side (issue 6): network, geometric, hybrid, on clean and on
 hard held-out scenes.
 
-    .venv/bin/python benchmarks/bench_methods.py [--weights W.npz] [--n 10]
+    .venv/bin/python benchmarks/bench_methods.py [--weights W.npz] [--n 24]
 
 Clean: the generator's normal scenes (seeds 2,100,000 up), in their own frame. Hard:
 its hard scenes (seeds 2,200,000 up: heavy clutter, missing patches, heavy-tailed
@@ -15,7 +15,9 @@ postprocess, refine; geometric: read, preprocess, geometric; hybrid: all); the
 geometric target is checked on its own stage, after the read and preprocessing every
 method shares.
 
-Prints per set a table (F1 at 5 cm and average F1 per class, median entity distance,
+24 scenes a set, as many as each development set has: with 10, one set's figures moved
+by 0.05-0.15 against the development sets' (the network's clean walls 0.898 on 10, 0.849
+on 24). Prints per set a table (F1 at 5 cm and average F1 per class, median entity distance,
 seconds per scene) and the targets: hybrid ≥ each other method on every class and
 both sets; hybrid's mean F1 at 5 cm on the hard set ≥ 0.90; geometric ≤ 0.3 s per
 apartment-sized scan (≤ 150,000 points).
@@ -92,7 +94,7 @@ def table(reports: dict, seconds: dict) -> list[str]:
 def main() -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--weights", type=Path, default=DEFAULT_WEIGHTS)
-    parser.add_argument("--n", type=int, default=10, help="scenes per set (default 10)")
+    parser.add_argument("--n", type=int, default=24, help="scenes per set (default 24)")
     args = parser.parse_args()
     if args.n < 1:
         print(f"error: --n must be at least 1, got {args.n}", file=sys.stderr)
