@@ -215,7 +215,7 @@ def _with_openings_of(network: Scene, geometric: Scene) -> Scene:
     it found on one face only that goes through two of them centred between them."""
     if not geometric.openings:
         return network
-    walls, by_id = geometric.wall_by_id(), network.wall_by_id()
+    walls, network_walls = geometric.wall_by_id(), network.wall_by_id()
     moved = []
     for o in geometric.openings:
         found_in = walls.get(o.wall0_id)
@@ -223,7 +223,7 @@ def _with_openings_of(network: Scene, geometric: Scene) -> Scene:
         attached = geometry.attach_opening(replace(o, wall0_id=-1, wall1_id=-1), along)
         # A door the geometric method found through both faces of a partition is already
         # on its centre line, read from the points; one it found on a single face is not.
-        moved.append(attached if attached is None or o.wall1_id != -1 else _between_its_walls(attached, by_id))
+        moved.append(attached if attached is None or o.wall1_id != -1 else _between_its_walls(attached, network_walls))
     moved = [o for o in moved if o is not None]
     return without_overlaps(Scene(walls=list(network.walls), doors=[o for o in moved if isinstance(o, Door)],
                                   windows=[o for o in moved if not isinstance(o, Door)], bboxes=list(network.bboxes)))
@@ -239,7 +239,7 @@ def _between_its_walls(o, walls: dict[int, Wall]):
     first, second = walls[o.wall0_id], walls[o.wall1_id]
     u0, u1 = geometry.wall_vector(first)[0], geometry.wall_vector(second)[0]
     n0, n1 = np.array([-u0[1], u0[0]]), np.array([-u1[1], u1[0]])
-    at, across_second = geometry.offset_on_wall(o.position, first)[1], geometry.offset_on_wall(o.position, second)[1]
-    shift = (at - across_second * float(n1 @ n0)) / 2 - at  # to the middle of the second wall's line and the first's
-    x, y = np.array(o.position[:2]) + shift * n0
+    at = geometry.offset_on_wall(o.position, first)[1]  # across the first wall, whose line is at 0
+    second_line = at - geometry.offset_on_wall(o.position, second)[1] * float(n1 @ n0)  # the second's, likewise
+    x, y = np.array(o.position[:2]) + (second_line / 2 - at) * n0
     return replace(o, position=(float(x), float(y), o.position[2]))
