@@ -20,6 +20,7 @@ PRE_SNAP = math.radians(6.0)  # a predicted direction this close to the main axe
 SNAP_ANGLE = math.radians(2.0)  # a fitted direction this close to the scene's main axes is taken as exactly on them
 PARALLEL_ANGLE = math.radians(1.0)  # other walls this close in direction are made parallel
 CORNER_REACH = 0.35  # m: wall ends this close (in the prediction) are one corner of the room
+CHAIN_TIE = 0.001  # m: of ends this close to the nearest (the same point), one that chains on goes first
 FACE_END = 0.05  # m: a wall whose points end this close to a partition's nearer face ends there
 FREE_END_REACH = 0.5  # m: a free end moves to the last points at most this far
 HEIGHT_REACH = 0.3  # m: floor/ceiling peaks this close to the predicted base/top are taken
@@ -305,9 +306,11 @@ def refine_walls(grid: PointGrid, walls: list[Wall], supports: list[WallSupport]
         distance = np.linalg.norm(ends - ends[e], axis=1)
         distance[[2 * i, 2 * i + 1]] = np.inf
         corners = []
-        for other in np.argsort(distance):  # the ends of other, non-parallel walls near this one
-            if distance[other] > CORNER_REACH:
+        for other in _nearest_first(distance, e):  # the ends of other, non-parallel walls near this one
+            if distance[other] > CORNER_REACH + CHAIN_TIE:
                 break
+            if distance[other] > CORNER_REACH:
+                continue
             if weak[other // 2] and not weak[i]:
                 continue
             q, v = lines[other // 2]
@@ -337,6 +340,16 @@ def refine_walls(grid: PointGrid, walls: list[Wall], supports: list[WallSupport]
         base, height = (min(w.a[2], w.b[2]), w.height) if keep_levels else _base_and_height(grid, w, a, b, sup)
         out.append(replace(w, a=(float(a[0]), float(a[1]), base), b=(float(b[0]), float(b[1]), base), height=height))
     return out
+
+
+def _nearest_first(distance: np.ndarray, e: int) -> np.ndarray:
+    """The ends in order of their distance to end `e`, where a near tie goes to the end
+    that chains on from it: a room's walls run round it end to start, so its wall ending
+    here meets the next one's start. Two rooms on one line (a partition seen from one
+    side) have their corners at the very same points; by distance alone each wall's end
+    would pair with the other room's wall as often as with its own room's."""
+    same_kind = (np.arange(len(distance)) % 2) == (e % 2)
+    return np.argsort(distance + np.where(same_kind, CHAIN_TIE, 0.0), kind="stable")
 
 
 def _barely_seen(supports: list[WallSupport], ends: np.ndarray) -> np.ndarray:

@@ -413,6 +413,30 @@ def test_a_wall_meeting_a_partition_ends_at_its_own_rooms_face():
     assert refined.walls[2].a[:2] == pytest.approx((0.0, 0.0), abs=0.02)
 
 
+def test_two_rooms_on_one_line_keep_each_room_closed_whatever_order_their_walls_come_in():
+    # The geometric method's loops of two rooms on either side of a partition seen as one
+    # line (y = 0) have their corners at the very same points; the partition's faces are
+    # at y = 0 and y = 0.12, and the outer walls' faces run on past its ends. Where the
+    # fit moves one room's wall off the shared line, each room's neighbouring walls must
+    # follow their own room's wall: ends that coincide pair a wall's end with the next
+    # one's start, as a room's walls run round it — not with whichever wall came first.
+    rng = np.random.default_rng(4)
+    faces = [((4, 0), (0, 0)), ((0, 0.12), (4, 0.12)), ((4, -3), (4, 3)), ((0, 3), (0, -3)), ((0, -3), (4, -3)), ((4, 3), (0, 3))]
+    xyz = np.concatenate([_plane_points(rng, a, b, 0.0, 2.5) for a, b in faces])
+
+    def room(first_id, corners):
+        return [Wall(first_id + k, (*corners[k], 0.0), (*corners[(k + 1) % 4], 0.0), 2.5) for k in range(4)]
+
+    north, south = room(0, [(0.0, 0.0), (4.0, 0.0), (4.0, 3.0), (0.0, 3.0)]), room(4, [(0.0, -3.0), (4.0, -3.0), (4.0, 0.0), (0.0, 0.0)])
+    options = RefineOptions(band=0.14, measured=True, keep_levels=True)  # the geometric method's
+    for walls in (north + south, south + north):
+        refined = {w.id: w for w in refine_scene(Scene(walls=walls), xyz, options)[0].walls}
+        for first in (0, 4):
+            for k in range(4):
+                wall, following = refined[first + k], refined[first + (k + 1) % 4]
+                assert wall.b[:2] == pytest.approx(following.a[:2], abs=1e-3)
+
+
 def _sparse_face(rng, length, height, per_m2, hole):
     """A wall's face along x (y = 0) as a sparse scan sees it: points drawn at random,
     `per_m2` of them, none inside `hole` — ("square", s0, s1, z0, z1) or ("round", cx, cz, r)."""
