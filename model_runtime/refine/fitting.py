@@ -16,6 +16,7 @@ from dataclasses import dataclass
 import numpy as np
 
 PEAK_BIN = 0.01  # m: histogram bin of offsets across a wall
+CLEAR_SHARE = 0.1  # of the strongest peak across a wall: a weaker one is no clear surface
 INLIER = 0.04  # m: points this close to the peak's line take part in the fit
 MIN_SCALE = 0.004  # m: noise floor of the robust scale (a perfect synthetic plane has none)
 
@@ -43,11 +44,15 @@ class LineFit:
 
 
 def histogram_peaks(values: np.ndarray, lo: float, hi: float, bin_size: float, min_count: float) -> list[tuple[float, float]]:
-    """(position, weight) of the local maxima of a lightly smoothed histogram, strongest first."""
-    if len(values) == 0:
-        return []
+    """(position, weight) of the local maxima of a lightly smoothed histogram of the values
+    in [lo, hi), strongest first. Values outside are left out, not piled into the end
+    bins: there they would make a peak at the range's edge where no surface is."""
     n = max(1, int(math.ceil((hi - lo) / bin_size)))
-    counts = np.bincount(np.clip(((values - lo) / bin_size).astype(np.int64), 0, n - 1), minlength=n).astype(float)
+    index = np.floor((np.asarray(values, float) - lo) / bin_size)
+    index = index[(index >= 0) & (index < n)].astype(np.int64)
+    if len(index) == 0:
+        return []
+    counts = np.bincount(index, minlength=n).astype(float)
     smooth = np.convolve(counts, [1, 2, 3, 2, 1], "same") / 9.0
     padded = np.r_[-1.0, smooth, -1.0]
     is_peak = (padded[1:-1] >= padded[:-2]) & (padded[1:-1] > padded[2:]) & (smooth >= min_count)
@@ -70,16 +75,20 @@ def level_of(values: np.ndarray, peak: float) -> float:
     return float(close.mean()) if len(close) else peak
 
 
+def clear_surfaces(d: np.ndarray, lo: float, hi: float, min_support: int) -> list[float]:
+    """Offsets in [lo, hi) where a surface clearly is: histogram peaks (PEAK_BIN) of at
+    least CLEAR_SHARE of the strongest. The few points of walls running across the range
+    (their ends) and of clutter make weak peaks anywhere; a surface seen even sparsely
+    stands out of them."""
+    peaks = histogram_peaks(d, lo, hi, PEAK_BIN, min_count=max(2.0, min_support / 40))
+    return [p for p, weight in peaks if weight >= CLEAR_SHARE * peaks[0][1]]
+
+
 def candidate_offsets(d: np.ndarray, band: float, min_support: int, count: int = 3) -> list[float]:
-    """Offsets across the predicted line where a surface clearly is (histogram peaks of at
-    least a tenth of the strongest), nearest the prediction first. The nearest is not
-    always the wall's: a partition's other face is a surface too, 10–25 cm away, and so
-    is furniture in front of a wall."""
-    peaks = histogram_peaks(d, -band, band, PEAK_BIN, min_count=max(2.0, min_support / 40))
-    if not peaks:
-        return []
-    clear = [p[0] for p in peaks if p[1] >= 0.1 * peaks[0][1]]
-    return sorted(clear, key=abs)[:count]
+    """Offsets across the predicted line where a surface clearly is (`clear_surfaces`),
+    nearest the prediction first. The nearest is not always the wall's: a partition's
+    other face is a surface too, 10–25 cm away, and so is furniture in front of a wall."""
+    return sorted(clear_surfaces(d, -band, band, min_support), key=abs)[:count]
 
 
 def fit_line(xy: np.ndarray, point: np.ndarray, direction: np.ndarray, *, fixed_direction: bool = False,

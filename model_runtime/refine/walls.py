@@ -12,8 +12,8 @@ from dataclasses import dataclass, replace
 import numpy as np
 
 from ..language import Wall
-from .fitting import (INLIER, MIN_SCALE, LineFit, candidate_offsets, fit_line, histogram_peaks, level_of, line_crossing,
-                      propose_offset)
+from .fitting import (INLIER, MIN_SCALE, LineFit, candidate_offsets, clear_surfaces, fit_line, histogram_peaks, level_of,
+                      line_crossing, propose_offset)
 from .grid import PointGrid
 
 PRE_SNAP = math.radians(6.0)  # a predicted direction this close to the main axes is searched along them
@@ -191,8 +191,7 @@ def separate_partition_faces(grid: PointGrid, walls: list[Wall], supports: list[
         rel = grid.points_near(a, a + u * length, PARTITION[1] + 0.1)[:, :2] - a
         s, d = rel @ u, rel @ n
         overlap = (s > 0) & (s < length)
-        peaks = [p for p, _ in histogram_peaks(d[overlap], face - PARTITION[1], face + PARTITION[1], 0.01,
-                                                min_count=max(2.0, min_points / 40))]
+        peaks = clear_surfaces(d[overlap], face - PARTITION[1], face + PARTITION[1], min_points)
         options = []  # (cost, which wall moves, to which offset)
         for p in peaks:
             gap = (p - face) * side

@@ -10,7 +10,7 @@ from model_runtime import geometry, language
 from model_runtime.language import Door, Scene, Wall, Window
 from model_runtime.metrics import score_scene
 from model_runtime.refine import RefineOptions, confidence, refine_scene
-from model_runtime.refine.fitting import empty_run, fit_line
+from model_runtime.refine.fitting import clear_surfaces, empty_run, fit_line, histogram_peaks
 from model_runtime.refine.grid import PointGrid
 from model_runtime.synth import generate_scene
 
@@ -284,6 +284,19 @@ def test_fit_line_ignores_clutter_and_empty_run_finds_edges():
     assert empty_run(np.zeros(0), 0.5, 0.0, 3.0, 0.02) is None  # no points: no edge seen
 
 
+def test_values_beyond_a_histograms_range_make_no_peak_at_its_edge():
+    # A surface at 0 and, beyond the range asked about, a dense one at 0.5: the dense one
+    # is no peak at the range's edge (0.3), and a clear surface is one a tenth as strong
+    # as the strongest, not the few points of walls running across the range.
+    rng = np.random.default_rng(5)
+    d = np.r_[rng.normal(0.0, 0.004, 400), rng.normal(0.5, 0.004, 4000), rng.uniform(-0.3, 0.3, 60)]
+    peaks = histogram_peaks(d, -0.3, 0.3, 0.01, min_count=2)
+    assert peaks and abs(peaks[0][0]) < 0.01 and all(p < 0.28 for p, _ in peaks)
+    assert histogram_peaks(np.array([0.5, 0.7]), -0.3, 0.3, 0.01, min_count=0) == []
+    clear = clear_surfaces(d, -0.3, 0.3, 30)
+    assert len(clear) == 1 and abs(clear[0]) < 0.01
+
+
 def test_far_outliers_do_not_size_the_grid():
     """A depth that crossed zero lands kilometres away: the floor-plan grid (and the
     geometric method's histograms) must be sized by the scan, not by it."""
@@ -413,13 +426,14 @@ def test_a_wall_meeting_a_partition_ends_at_its_own_rooms_face():
     assert refined.walls[2].a[:2] == pytest.approx((0.0, 0.0), abs=0.02)
 
 
-def test_two_rooms_on_one_line_keep_each_room_closed_whatever_order_their_walls_come_in():
+def test_two_rooms_on_one_line_each_end_on_their_own_face_of_the_partition():
     # The geometric method's loops of two rooms on either side of a partition seen as one
     # line (y = 0) have their corners at the very same points; the partition's faces are
-    # at y = 0 and y = 0.12, and the outer walls' faces run on past its ends. Where the
-    # fit moves one room's wall off the shared line, each room's neighbouring walls must
-    # follow their own room's wall: ends that coincide pair a wall's end with the next
-    # one's start, as a room's walls run round it — not with whichever wall came first.
+    # at y = 0 and y = 0.12, and the outer walls' faces run on past its ends (their few
+    # points across the line are no surface). The north room's wall moves onto its own
+    # face, and each room's neighbouring walls follow their own room's wall: ends that
+    # coincide pair a wall's end with the next one's start, as a room's walls run round
+    # it — not with whichever wall came first.
     rng = np.random.default_rng(4)
     faces = [((4, 0), (0, 0)), ((0, 0.12), (4, 0.12)), ((4, -3), (4, 3)), ((0, 3), (0, -3)), ((0, -3), (4, -3)), ((4, 3), (0, 3))]
     xyz = np.concatenate([_plane_points(rng, a, b, 0.0, 2.5) for a, b in faces])
@@ -431,6 +445,8 @@ def test_two_rooms_on_one_line_keep_each_room_closed_whatever_order_their_walls_
     options = RefineOptions(band=0.14, measured=True, keep_levels=True)  # the geometric method's
     for walls in (north + south, south + north):
         refined = {w.id: w for w in refine_scene(Scene(walls=walls), xyz, options)[0].walls}
+        for wall_id, y in ((0, 0.12), (6, 0.0)):  # each room's wall of the partition on its own face
+            assert refined[wall_id].a[1] == pytest.approx(y, abs=0.01) and refined[wall_id].b[1] == pytest.approx(y, abs=0.01)
         for first in (0, 4):
             for k in range(4):
                 wall, following = refined[first + k], refined[first + (k + 1) % 4]
