@@ -28,8 +28,8 @@ REFERENCE = 0.35  # m: beyond this the floor is the room's own (no partition is 
 STRIP = (0.06, 0.35)  # m: an empty strip this wide is a partition's body (the generator's and real walls: 10–25 cm)
 OWN_FACE = BIN  # m: the room owning the face has floor points this close to it
 FAR_FACE = 0.5  # a partition's other face has at least this share of the points on this line's foot and top …
-EMPTY_STRIP = 0.2  # … beyond a strip with at most this share per bin
-FAR_FACE_MIN = 20  # points on the line's foot and top, at least, to compare with
+FAR_FACE_MIN = 20  # … and at least this many …
+EMPTY_STRIP = 0.2  # … beyond a strip with at most this share of its own per bin
 
 
 def _edges(loops):
@@ -75,13 +75,13 @@ def _far_face(counts: np.ndarray) -> float | None:
     """How far into the room a partition's other face stands, where the floor and ceiling
     are too sparse to show where they begin: in the edge's `_depth_counts`, the face's own
     foot and top (the floor's and ceiling's points on it) are a row of points as strong
-    as this line's, beyond an empty strip. None if there is none within STRIP."""
+    as this line's, beyond a strip nearly empty beside that row. This line's own row may
+    be weak on this side: the face on it is the other room's, and its points lie on the
+    far side of the line as often as not. None if there is none within STRIP."""
     own = max(counts[0], counts[1])
-    if own < FAR_FACE_MIN:
-        return None
     first, last = int(round(STRIP[0] / BIN)), int(round(STRIP[1] / BIN))
     for k in range(first, last):
-        if counts[k] >= FAR_FACE * own and counts[2:k].mean() < EMPTY_STRIP * own:
+        if counts[k] >= max(FAR_FACE * own, FAR_FACE_MIN) and counts[2:k].mean() < EMPTY_STRIP * counts[k]:
             return (k + 0.5) * BIN
     return None
 

@@ -431,6 +431,24 @@ def test_a_partition_seen_from_one_side_on_a_sparse_floor_is_read_from_its_faces
     assert separate_shared_lines(loops, alone) == [[tuple(map(float, p)) for p in loop] for loop in loops]
 
 
+def test_a_partitions_far_face_is_read_where_the_shared_lines_own_row_lies_on_the_other_side():
+    """The shared line is room 0's face: its foot and top lie on room 0's side, with only a
+    few across it, and noise puts a few stray points in the partition's body. Room 1's
+    face, 16 cm on, is a row of its own: room 1 moves onto it."""
+    from model_runtime.geometric.partitions import separate_shared_lines
+    rng = np.random.default_rng(5)
+    sparse = np.r_[rng.uniform([0, 0], [4, 3], (150, 2)), rng.uniform([4.16, 0], [7, 3], (100, 2))]
+    along = lambda n: rng.uniform(0, 3, n)  # noqa: E731
+    own_row = np.c_[4.0 - np.abs(rng.normal(0, 0.004, 300)), along(300)]
+    across = np.c_[rng.uniform(4.0, 4.03, 12), along(12)]  # fewer than FAR_FACE_MIN on room 1's side
+    stray = np.c_[rng.uniform(4.05, 4.14, 15), along(15)]
+    far_row = np.c_[rng.normal(4.16, 0.004, 60), along(60)]
+    loops = [[(0, 0), (4, 0), (4, 3), (0, 3)], [(4, 0), (7, 0), (7, 3), (4, 3)]]
+    moved = separate_shared_lines(loops, np.r_[sparse, own_row, across, stray, far_row])
+    assert moved[0] == [tuple(map(float, p)) for p in loops[0]]
+    assert np.allclose([x for x, _ in moved[1]], [4.16, 7, 7, 4.16], atol=0.02)
+
+
 def test_a_corner_cut_by_a_diagonal_wall_is_cut():
     from model_runtime.geometric.corners import cut_corners
     rng = np.random.default_rng(4)
