@@ -41,6 +41,7 @@ WALL_COVERAGE = 0.5  # share of a cell edge with points along it for the edge to
 BEHIND_REACH = (0.35, 1.2)  # m: how far behind a wardrobe's front the wall it stands against is
 PARTITION_MAX = 0.32  # m: a cell this thin between two walls is the inside of a partition
 GAP_FILL = 1.0  # m: an open stretch of a line this short between two walls is filled
+CROSS_REACH = 0.3  # m: a wall this far either side of a line crosses it
 MIN_ROOM_AREA = 1.5  # m²
 MIN_ROOM_WIDTH = 0.7  # m: a room's floor area over its longest side; a corridor is wider
 MIN_FREE_WALL = 1.0  # m
@@ -153,9 +154,23 @@ def wall_edges(xyz: np.ndarray, xs: np.ndarray, ys: np.ndarray, ceiling: np.ndar
             for i, c in enumerate(lines):
                 behind = (np.abs(lines - c) > BEHIND_REACH[0]) & (np.abs(lines - c) < BEHIND_REACH[1])
                 walls[i] &= reaches_room[i] | ~reaches_room[behind].any(0)
+    # Both directions' edges first: a gap between two walls of one line is a corridor's width,
+    # not a patch the scan missed, where the corridor's walls cross the line at both its ends.
+    unfilled_x, unfilled_y = wall_x.copy(), wall_y.copy()
+    for lines, other, walls, across in ((xs, ys, wall_x, unfilled_y), (ys, xs, wall_y, unfilled_x)):
         for i in range(len(lines)):
-            _fill_gaps(walls[i], np.diff(other))
+            _fill_gaps(walls[i], np.diff(other), _crossed(across, lines, i))
     return Grid(xs, ys, wall_x, wall_y)
+
+
+def _crossed(across: np.ndarray, lines: np.ndarray, i: int) -> np.ndarray:
+    """Per line of the other direction: whether it has walls on both sides of line i
+    within CROSS_REACH of it (`across`: its edges, between consecutive `lines`): a wall
+    crossing line i, not ending at it."""
+    c = lines[i]
+    below = (lines[1:] <= c + 1e-9) & (lines[1:] > c - CROSS_REACH)  # edges k: lines[k] to lines[k + 1]
+    above = (lines[:-1] >= c - 1e-9) & (lines[:-1] < c + CROSS_REACH)
+    return across[:, below].any(1) & across[:, above].any(1)
 
 
 def _line_lookup(points: np.ndarray, axis: int):
@@ -182,12 +197,14 @@ def _edge_bin(top: np.ndarray, xs: np.ndarray, ys: np.ndarray) -> float:
     return float(np.clip(POINTS_PER_BIN / max(rate, 1e-6), *EDGE_BIN))
 
 
-def _fill_gaps(edges: np.ndarray, lengths: np.ndarray) -> None:
+def _fill_gaps(edges: np.ndarray, lengths: np.ndarray, crossed: np.ndarray) -> None:
     """Short open stretches between two wall edges of one line become wall: a patch of
-    the wall the scan missed (glass, a dark picture, a shadow), not a way through."""
+    the wall the scan missed (glass, a dark picture, a shadow), not a way through —
+    unless walls cross the line at both ends of the stretch (`crossed`, per line of the
+    other direction): then it is the width of a corridor between them."""
     walled = np.flatnonzero(edges)
     for k0, k1 in zip(walled[:-1], walled[1:]):
-        if k1 - k0 > 1 and lengths[k0 + 1:k1].sum() <= GAP_FILL:
+        if k1 - k0 > 1 and lengths[k0 + 1:k1].sum() <= GAP_FILL and not (crossed[k0 + 1] and crossed[k1]):
             edges[k0 + 1:k1] = True
 
 

@@ -210,6 +210,28 @@ def test_a_wall_gap_does_not_lose_the_room():
     assert sorted(loop) == [(0.0, 0.0), (0.0, 3.0), (4.0, 0.0), (4.0, 3.0)]
 
 
+def test_a_corridors_width_between_two_walls_of_a_line_is_not_filled_as_a_missed_patch():
+    """The line x = 3 is a partition south and north of a 0.9 m corridor (y 0…0.9) whose
+    walls run across it: the gap there is the corridor, open. Where no walls cross the
+    line at the gap's ends (the lines y = 0 and y = 0.9 are walls only far off, at x < 1),
+    the same gap is a stretch of the partition the scan missed, and is walled."""
+    from model_runtime.geometric.rooms import wall_edges
+    rng = np.random.default_rng(6)
+
+    def wall(a, b):  # points on a vertical face from a to b, floor to ceiling (2.5 m)
+        t, z = rng.uniform(0, 1, (4000, 1)), rng.uniform(0.0, 2.5, 4000)
+        return np.c_[np.array(a) + t * (np.array(b) - np.array(a)), z]
+
+    partition = [wall((3, -3), (3, 0)), wall((3, 0.9), (3, 3.9))]
+    corridor = [wall((0, 0), (6, 0)), wall((0, 0.9), (6, 0.9))]
+    elsewhere = [wall((0, 0), (1, 0)), wall((0, 0.9), (1, 0.9))]
+    xs, ys = np.array([0.0, 3.0, 6.0]), np.array([-3.0, 0.0, 0.9, 3.9])
+    for faces, walled in ((partition + corridor, False), (partition + elsewhere, True)):
+        xyz = np.concatenate(faces)
+        grid = wall_edges(xyz, xs, ys, np.full(len(xyz), 2.5))
+        assert grid.wall_x[1].tolist() == [True, walled, True]
+
+
 def test_a_cells_floor_seen_encloses_it_beside_a_cut_corner():
     """An octagonal room's corner cell: its walls ahead are the straight wall to the east
     and the one to the north; west and south it meets only the diagonal, which no grid
