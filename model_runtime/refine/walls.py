@@ -177,8 +177,9 @@ def separate_partition_faces(grid: PointGrid, walls: list[Wall], supports: list[
                              min_points: int) -> None:
     """A partition has two faces, one per room, 10–25 cm apart, and the prediction has a
     wall on each. Where both walls were fitted to the same face, the one predicted on
-    the other side moves to the face found there (of the two ways to split them, the one
-    nearer the prediction)."""
+    the other side moves to the face found there — a clear surface (`clear_surfaces`),
+    not the few points of the walls running across the line — of the two ways to split
+    them, the one nearer the prediction."""
     frames = [_frame(w) for w in walls]
     for i, j in _parallel_neighbours(frames):
         fi, fj = supports[i].fit, supports[j].fit
@@ -278,8 +279,9 @@ def refine_walls(grid: PointGrid, walls: list[Wall], supports: list[WallSupport]
     not being refined) are returned as they are, except for an end they share with a
     fitted wall, which follows it.
 
-    Where two walls' ends are near this one's, the nearest's is the corner, unless the
-    wall's points stop at the other's line: the two faces of a partition (`_nearer_face`).
+    Where two walls' ends are near this one's, the nearest's is the corner (of ends at the
+    very same point, the one that chains on: `_nearest_first`), unless the wall's points
+    stop at the other's line: the two faces of a partition (`_nearer_face`).
 
     With `weak_ends` (a predicted layout), a wall the points barely show (`_barely_seen`)
     fixes no corner: its line is the network's, often centimetres off, and would end its
