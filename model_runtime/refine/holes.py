@@ -43,6 +43,8 @@ FRONT = (0.05, 1.2)  # m in front of the face (into the room) that can hide it
 LOW_PART, HIGH_PART = 1.0, 0.5  # m: a door-sized hole from the floor hidden in its lowest metre…
 HIGH_CLEAR = 0.35  # …but in under this share of its top half metre is a window over furniture, no door
 REVEAL_MIN = 8  # points
+JAMB_FOOT = 0.5  # m above the floor: where a door's jambs show…
+JAMB_FOOT_POINTS = 2  # …with this many reveal points each, at least
 REVEAL_BIN = 0.05  # m: resolution along the wall of the points behind its face
 BEHIND_CELL = 0.2  # m: squares of a wall's area counted as having points behind its face or not
 BEHIND_PARTITION = 0.35  # share of them: more, and what is behind the face is a partition's other side
@@ -129,7 +131,15 @@ def image_holes(face: Face, wall: Wall) -> list[tuple[str, Box]]:
             # reveal is) — unless only its lower part is hidden: furniture under a window.
             if kind == "door" and _hidden_below_only(hidden, k0, k1, int(top / cell), cell):
                 continue
-            if kind and top < wall.height - 0.02 and (_revealed(s, z, d, *box) or _square_cut(s[on], z[on], *box, door=True)):
+            if not kind or top >= wall.height - 0.02:
+                continue
+            through = _revealed(s, z, d, *box) or _square_cut(s[on], z[on], *box, door=True)
+            if not through and kind == "door":
+                # The run's end columns can hold the jambs' own points at the face (a coarse
+                # image's cells reach into the reveal): the reveal is looked for a cell wider.
+                wide = (max(k0 - 1, 0) * cell, min(k1 + 1, nu) * cell, base, base + top)
+                through = _revealed(s, z, d, *wide) and _jambs_from_the_floor(s, z, d, wide)
+            if through:
                 holes.append((kind, box))
     window_cols = np.zeros(nu, bool)
     spans = [None] * nu
@@ -159,6 +169,15 @@ def image_holes(face: Face, wall: Wall) -> list[tuple[str, Box]]:
                 and (_revealed(s, z, d, *box) or _square_cut(s[on], z[on], *box)):
             holes.append(("window", box))
     return holes
+
+
+def _jambs_from_the_floor(s, z, d, box: Box) -> bool:
+    """Whether the reveal shows both jambs of a hole from the floor (`box`) in its lowest
+    JAMB_FOOT: a door's jambs stand on the floor; a window over furniture, whose wall
+    below the sill is hidden, has its reveal only from the sill up."""
+    s0, s1, z0, _ = box
+    low = behind_face(d) & (z < z0 + JAMB_FOOT)
+    return all(np.count_nonzero(low & (np.abs(s - edge) < REVEAL_EDGE)) >= JAMB_FOOT_POINTS for edge in (s0, s1))
 
 
 def _hidden_below_only(hidden: np.ndarray, k0: int, k1: int, top_row: int, cell: float) -> bool:

@@ -482,6 +482,28 @@ def test_a_square_hole_in_a_sparse_face_is_a_window_and_a_round_one_is_not(seed)
     assert [kind for kind, _ in wall_holes(PointGrid(round_), wall)] == []
 
 
+@pytest.mark.parametrize("seed", (5, 6, 10))
+def test_a_door_whose_jambs_fill_the_image_columns_at_its_edges_is_found(seed):
+    # A 240-points-per-m² face (cells of about 14 cm) with a door 1.32–2.455 m: its jambs
+    # run through the wall from the floor, and their points at the face fill the image's
+    # columns at the hole's edges, each jamb at the far side of its column. The hole's run
+    # of empty columns stops about 13 cm short of each jamb, beyond the reveal's reach of
+    # its edges, and this face's edges are too ragged for the square test: on these seeds
+    # no hole was found. The reveal is now looked for a cell wider as well, where both
+    # jambs show down to the floor.
+    from model_runtime.refine.holes import wall_holes
+    wall = Wall(0, (0.0, 0.0, 0.0), (4.0, 0.0, 0.0), 2.6)
+    rng = np.random.default_rng(seed)
+    left, right = 1.32, 2.455
+    face = _sparse_face(rng, 4.0, 2.6, 240, ("square", left, right, -1.0, 2.1))
+    jambs = [np.c_[np.full(300, x) + rng.normal(0, 0.002, 300), rng.uniform(-0.2, 0.0, 300), rng.uniform(0.0, 2.1, 300)]
+             for x in (left, right)]
+    doors = [box for kind, box in wall_holes(PointGrid(np.concatenate([face] + jambs)), wall) if kind == "door"]
+    assert len(doors) == 1
+    s0, s1, z0, z1 = doors[0]
+    assert z0 == 0.0 and left < s0 < s1 < right and z1 == pytest.approx(2.1, abs=0.15)
+
+
 def test_a_windows_end_column_with_its_gap_below_the_sill_is_no_part_of_it():
     # The window's right edge (1.85 m) falls inside the face image's column 1.80–1.95 m,
     # whose longest gap is a stretch the scan missed below the sill: taken into the window,
