@@ -238,8 +238,8 @@ def _between_its_walls(o, walls: dict[int, Wall]):
         return o
     first, second = walls[o.wall0_id], walls[o.wall1_id]
     u0, u1 = geometry.wall_vector(first)[0], geometry.wall_vector(second)[0]
-    n0, n1 = np.array([-u0[1], u0[0]]), np.array([-u1[1], u1[0]])
+    n0 = np.array([-u0[1], u0[0]])
     at = geometry.offset_on_wall(o.position, first)[1]  # across the first wall, whose line is at 0
-    second_line = at - geometry.offset_on_wall(o.position, second)[1] * float(n1 @ n0)  # the second's, likewise
+    second_line = at - geometry.offset_on_wall(o.position, second)[1] * float(u1 @ u0)  # the second's (normals turn as the walls do)
     x, y = np.array(o.position[:2]) + (second_line / 2 - at) * n0
     return replace(o, position=(float(x), float(y), o.position[2]))

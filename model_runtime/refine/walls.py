@@ -308,10 +308,6 @@ def refine_walls(grid: PointGrid, walls: list[Wall], supports: list[WallSupport]
         distance[[2 * i, 2 * i + 1]] = np.inf
         corners = []
         for other in _nearest_first(distance, e):  # the ends of other, non-parallel walls near this one
-            if distance[other] > CORNER_REACH + CHAIN_TIE:
-                break
-            if distance[other] > CORNER_REACH:
-                continue
             if weak[other // 2] and not weak[i]:
                 continue
             q, v = lines[other // 2]
@@ -344,13 +340,14 @@ def refine_walls(grid: PointGrid, walls: list[Wall], supports: list[WallSupport]
 
 
 def _nearest_first(distance: np.ndarray, e: int) -> np.ndarray:
-    """The ends in order of their distance to end `e`, where a near tie goes to the end
+    """The ends within CORNER_REACH of end `e`, nearest first, where a near tie goes to the end
     that chains on from it: a room's walls run round it end to start, so its wall ending
     here meets the next one's start. Two rooms on one line (a partition seen from one
     side) have their corners at the very same points; by distance alone each wall's end
     would pair with the other room's wall as often as with its own room's."""
-    same_kind = (np.arange(len(distance)) % 2) == (e % 2)
-    return np.argsort(distance + np.where(same_kind, CHAIN_TIE, 0.0), kind="stable")
+    near = np.flatnonzero(distance <= CORNER_REACH)
+    tie = np.where(near % 2 == e % 2, CHAIN_TIE, 0.0)  # an end of the same kind (b at b) does not chain on
+    return near[np.argsort(distance[near] + tie, kind="stable")]
 
 
 def _barely_seen(supports: list[WallSupport], ends: np.ndarray) -> np.ndarray:
