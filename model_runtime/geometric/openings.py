@@ -12,12 +12,14 @@ have their windows in outside walls, and a hole through both faces of a partitio
 that is no door is more often a stretch of both the scan missed. Whether an opening
 is in a partition is read where it is: a wall can be a partition's face along one
 stretch and an outside wall along the next (a window there must be fitted a little
-surer than one in a wall with no partition face at all). Of two that overlap,
-a window whose reveal shows its sill stands first (no door has one), then a door,
-then the better fit (of fits equally sure, the larger) — so an opening seen from both
-faces of a partition is one opening, fitted from the face that shows it best. (In a
-partition the sill does not put a window first: there a door is the likelier
-opening.) numpy only.
+surer than one in a wall with no partition face at all). A window whose reveal
+outlines all four sides of its hole is that outline: its points are denser and
+surer than the face's edges around it, which a stretch of face the scan missed beside
+the window moves. Of two that overlap, such a window stands first, then a window whose
+reveal shows its sill (no door has one), then a door, then the better fit (of fits
+equally sure, the larger) — so an opening seen from both faces of a partition is one
+opening, fitted from the face that shows it best. (In a partition the sill does not
+put a window first: there a door is the likelier opening.) numpy only.
 """
 
 from __future__ import annotations
@@ -31,8 +33,8 @@ from .. import geometry
 from ..language import DOOR_ID_BASE, WINDOW_ID_BASE, Door, Scene, Wall, Window
 from ..refine import with_confidence
 from ..refine.grid import PointGrid
-from ..refine.holes import (OPEN_SHARE, WINDOW_WIDTH, box_shape,
-                            densities, face_density, face_points, floor_hole_kind, wall_holes)
+from ..refine.holes import (OPEN_SHARE, WINDOW_MIN_HEIGHT, WINDOW_WIDTH, box_shape, densities, face_density, face_points,
+                            floor_hole_kind, image_holes, outlined_by_reveal, reveal_windows)
 from ..refine.openings import FACE_BAND, HOLE_JAMB_REACH, REVEAL_DEPTH, SEARCH, fit_opening
 
 PARTITION_DEPTH = 0.4  # m: a parallel wall this close behind a face is the partition's other face
@@ -42,8 +44,6 @@ PARTITION_COVER = 0.5  # share of an opening's width a face behind must cover fo
 TWIN_REACH = 0.4  # m: an opening seen from both faces of a partition: its two fits' centres are this close
 PARTITION_WINDOW = 0.8  # a window through a partition (rare: rooms have them in outside walls) needs a fit this sure
 PARTLY_PARTITION_WINDOW = 0.6  # …and one beside it, in a wall that is a partition along another stretch, this sure
-FITTED_MIN_HEIGHT = 0.3  # m: a fitted window as low as this stands (the image asks a gap of 0.35 m, a cell coarse;
-# a fit onto a low window's sill and head reads it a few cm lower. Measured: dev windows +0.004 to +0.006)
 SIDE_GROWTH = 0.35  # m: a window's side fitted farther outside its hole's goes back onto the hole's
 SURE_STEP = 0.1  # fits whose confidences round alike are equally sure (measured: dev windows +0.001 to +0.015, doors +0.005)
 MIN_FACE_DENSITY = 10.0  # points per m²: a face seen more sparsely tells nothing of its holes
@@ -54,18 +54,24 @@ def find_openings(scene: Scene, xyz: np.ndarray) -> Scene:
     grid = PointGrid(xyz)
     candidates: list = []
     density = {}  # points per m² on each wall's face
+    outlined = set()  # ids of the window candidates whose reveal outlines their hole
     behind_spans = {}  # each wall's partition faces behind it: (offset, where along it they begin, end)
     for wall in scene.walls:
         face = face_points(grid, wall)
         density[wall.id] = face_density(face, wall)
-        holes = wall_holes(grid, wall, face)  # where the image and a reveal find one window, the better fit stands
         behind = behind_spans[wall.id] = _faces_behind(wall, scene.walls)
+        # Where the image and a reveal find one window, the better fit stands. A reveal is
+        # read only where no partition's other face lies behind the wall.
+        revealed = reveal_windows(face, wall, [(s0, s1) for _, s0, s1 in behind])
+        holes = image_holes(face, wall) + [("window", box) for box in revealed]
         if behind:
             holes = [(kind, box) for kind, box in holes if not any(_closed_at(face, d, box) for d, _, _ in behind)]
         for kind, box in holes:
             from_floor = box[2] <= geometry.wall_base(wall) + 1e-6  # fitted as a door is: its bottom is the floor
             cls, base = (Door, DOOR_ID_BASE) if kind == "door" or from_floor else (Window, WINDOW_ID_BASE)
             candidates.append(cls(id=base + len(candidates), wall0_id=wall.id, wall1_id=-1, **box_shape(wall, box)))
+            if cls is Window and box in revealed and outlined_by_reveal(face, box):
+                outlined.add(candidates[-1].id)
     walls = scene.wall_by_id()
     openings = []
     for o in candidates:
@@ -76,7 +82,10 @@ def find_openings(scene: Scene, xyz: np.ndarray) -> Scene:
         wall = walls[attached.wall0_id]
         fit = fit_opening(grid, attached, wall, behind, density[wall.id], level_reach=SEARCH,
                           jamb_reach=HOLE_JAMB_REACH, door_head=True, room_on_left=True)
-        if isinstance(attached, Window):
+        if attached.id in outlined:  # its reveal's outline is surer than the fit's edges
+            fit = replace(fit, opening=replace(fit.opening, position=attached.position, width=attached.width,
+                                               height=attached.height), edges_found=4)
+        elif isinstance(attached, Window):
             fit = replace(fit, opening=_sides_near_the_hole(fit.opening, attached, wall))
         sized = _as_sized(fit.opening, wall, behind)
         sure = 0.25 * fit.edges_found * fit.emptiness
@@ -88,11 +97,12 @@ def find_openings(scene: Scene, xyz: np.ndarray) -> Scene:
         # A window with its sill seen stands first (no door has one) — in an outside wall: in a
         # partition a door is the likelier opening, and what looks like a sill above it a head.
         sill_first = isinstance(sized, Window) and fit.sill_seen and not in_partition
-        rank = 0 if sill_first else (1 if isinstance(sized, Door) else 2)
+        rank = 0 if attached.id in outlined else (1 if sill_first else (2 if isinstance(sized, Door) else 3))
         openings.append((rank, with_confidence(sized, sure)))
     kept: list = []
-    # Of two that overlap, a window in an outside wall whose sill the reveal shows, then a
-    # door (a hole from the floor is the surer sign than a window's), else the surer fit —
+    # Of two that overlap, a window its reveal outlines, then one in an outside wall whose
+    # sill the reveal shows, then a door (a hole from the floor is the surer sign than a
+    # window's), else the surer fit —
     # and of fits equally sure (to SURE_STEP), the larger: the whole hole, not a part of it
     # (the image can split a window into runs its reveal outlines as one).
     for _, o in sorted(openings, key=lambda ro: (ro[0], -round(float(ro[1].extra.get("confidence", 0)) / SURE_STEP),
@@ -135,7 +145,7 @@ def _as_sized(o, wall: Wall, behind: Wall | None):
     — if it stops below the ceiling and is at most a storey tall: a gap the wall's whole
     height, or a double-height room's, is a stretch of wall the scan missed."""
     if isinstance(o, Window):
-        return o if WINDOW_WIDTH[0] <= o.width <= WINDOW_WIDTH[1] and o.height >= FITTED_MIN_HEIGHT else None
+        return o if WINDOW_WIDTH[0] <= o.width <= WINDOW_WIDTH[1] and o.height >= WINDOW_MIN_HEIGHT else None
     kind = floor_hole_kind(o.width, o.height)
     if kind == "door":
         return o

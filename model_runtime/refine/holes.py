@@ -46,6 +46,7 @@ REVEAL_MIN = 8  # points
 JAMB_FOOT = 0.5  # m above the floor: where a door's jambs show…
 JAMB_FOOT_POINTS = 2  # …with this many reveal points each, at least
 REVEAL_BIN = 0.05  # m: resolution along the wall of the points behind its face
+OUTLINE_SPREAD = 0.5  # share of a hole's side its reveal's points along that side cover, for the reveal to outline it
 BEHIND_CELL = 0.2  # m: squares of a wall's area counted as having points behind its face or not
 BEHIND_PARTITION = 0.35  # share of them: more, and what is behind the face is a partition's other side
 REVEAL_QUANTILE = 0.03  # a reveal's extent: its points' quantiles, clear of a stray few
@@ -59,11 +60,10 @@ Box = tuple[float, float, float, float]
 Face = tuple[np.ndarray, np.ndarray, np.ndarray, float]  # face_points: s, z, d of the points near a wall, and its length
 
 
-def wall_holes(grid: PointGrid, wall: Wall, face: Face | None = None) -> list[tuple[str, Box]]:
+def wall_holes(grid: PointGrid, wall: Wall) -> list[tuple[str, Box]]:
     """("door" | "window", box) of every hole through the wall: those of its face image,
-    then the windows its reveals outline (the same window may be in both). `face`: the
-    wall's `face_points`, where the caller has them already."""
-    face = face if face is not None else face_points(grid, wall)
+    then the windows its reveals outline (the same window may be in both)."""
+    face = face_points(grid, wall)
     return image_holes(face, wall) + [("window", box) for box in reveal_windows(face, wall)]
 
 
@@ -228,18 +228,24 @@ def _widened(occupied: np.ndarray, k0: int, k1: int, i0: int, i1: int) -> tuple[
     return k0, k1
 
 
-def reveal_windows(face: Face, wall: Wall) -> list[Box]:
+def reveal_windows(face: Face, wall: Wall, partition_spans: list[tuple[float, float]] = ()) -> list[Box]:
     """Windows found from their reveals: behind an outside wall's face there are no points
     but an opening's jambs, sill, head and frame, so each cluster of them along the wall
     outlines a window — where the face is open inside it. This finds the windows a
     sparse face hides from the hole image (its cells must be coarse there). A partition
-    (its other face fills the space behind) shows none. `face`: the wall's `face_points`."""
+    (its other face fills the space behind) shows none. `face`: the wall's `face_points`;
+    `partition_spans`: stretches of the wall known to be a partition's face, left out —
+    a wall can be a partition along one stretch and an outside wall, with its windows,
+    along the next."""
     s, z, d, length = face
     base = geometry.wall_base(wall)
-    behind = behind_face(d) & (z > base + 0.1) & (z < base + wall.height - 0.05)
+    outside = np.ones(len(s), bool)
+    for s0, s1 in partition_spans:
+        outside &= (s < s0) | (s > s1)
+    behind = behind_face(d) & (z > base + 0.1) & (z < base + wall.height - 0.05) & outside
     if np.count_nonzero(behind) < REVEAL_MIN or length < 0.5:
         return []
-    if _behind_share(s[behind], z[behind] - base, length, wall.height) > BEHIND_PARTITION:
+    if _behind_share(s[behind], z[behind] - base, length, wall.height, partition_spans) > BEHIND_PARTITION:
         return []  # something all over behind the face: a partition's other side
     n = max(1, int(length / REVEAL_BIN))
     filled = np.zeros(n, bool)
@@ -262,12 +268,38 @@ def reveal_windows(face: Face, wall: Wall) -> list[Box]:
     return found
 
 
-def _behind_share(s, z, length: float, height: float) -> float:
-    """The share of the wall's area (in BEHIND_CELL squares) with points behind its face.
-    A partition's other face fills it all over; an opening's reveal is a ring round the
-    hole, so even a wide window's sill along most of the wall fills little of its area."""
+def outlined_by_reveal(face: Face, box: Box) -> bool:
+    """Whether the reveal behind the face shows all four sides of the hole `box`: both
+    jambs along OUTLINE_SPREAD of its height, its sill and head along as much of its
+    width. A hole its reveal outlines so is where those points are, to the centimetre;
+    the face's edges around it are read from sparser points, and an edge of the face
+    beside the hole the scan missed reads the hole larger. (Where the reveal shows only
+    some sides, those alone are no surer than the fit: measured on the development
+    scenes, snapping them lost windows on three sets of four.)"""
+    s, z, d, _ = face
+    s0, s1, z0, z1 = box
+    behind = behind_face(d) & (s > s0 - REVEAL_EDGE) & (s < s1 + REVEAL_EDGE) & (z > z0 - REVEAL_EDGE) & (z < z1 + REVEAL_EDGE)
+    s, z = s[behind], z[behind]
+    for along, across, edge, lo, hi in ((z, s, s0, z0, z1), (z, s, s1, z0, z1), (s, z, z0, s0, s1), (s, z, z1, s0, s1)):
+        at = along[np.abs(across - edge) < REVEAL_EDGE]
+        bins = np.unique(((at - lo) / REVEAL_BIN).astype(np.int64))
+        if len(at) < REVEAL_MIN // 2 or len(bins) * REVEAL_BIN < OUTLINE_SPREAD * (hi - lo):
+            return False
+    return True
+
+
+def _behind_share(s, z, length: float, height: float, left_out: list[tuple[float, float]] = ()) -> float:
+    """The share of the wall's area (in BEHIND_CELL squares) with points behind its face,
+    of its columns outside the stretches `left_out`. A partition's other face fills it
+    all over; an opening's reveal is a ring round the hole, so even a wide window's sill
+    along most of the wall fills little of its area."""
     nu, nz = max(1, int(length / BEHIND_CELL)), max(1, int(height / BEHIND_CELL))
-    return float(_image(s, z, nu, nz, BEHIND_CELL).mean())
+    image = _image(s, z, nu, nz, BEHIND_CELL)
+    centres = (np.arange(nu) + 0.5) * BEHIND_CELL
+    kept = np.ones(nu, bool)
+    for s0, s1 in left_out:
+        kept &= (centres < s0) | (centres > s1)
+    return float(image[kept].mean()) if kept.any() else 1.0
 
 
 def densities(s, z, box) -> tuple[float, float]:

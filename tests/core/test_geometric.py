@@ -776,12 +776,53 @@ def test_of_two_overlapping_fits_equally_sure_the_larger_stands(tmp_path):
     assert _windows_found(tmp_path, 3_300_000)() == 5
 
 
-def test_a_low_window_fitted_a_little_under_the_images_least_height_stands(tmp_path, monkeypatch):
+def test_a_low_window_its_reveal_outlines_stands_at_its_outlines_height(tmp_path, monkeypatch):
     # A development scene with a 1.2 × 0.36 m window: the face image shows its hole 0.36 m
-    # high, the fit onto its sill and head 0.34 m — under the 0.35 m the image asks for,
-    # and it was dropped as no window's size.
+    # high, the fit onto its sill and head 0.34 m — under the 0.35 m a window's hole is at
+    # least, and it was dropped as no window's size; its reveal outlines it 0.36 m high.
     import model_runtime.geometric.openings as openings
     windows_found = _windows_found(tmp_path, 3_100_002)
     assert windows_found() == 9
-    monkeypatch.setattr(openings, "FITTED_MIN_HEIGHT", 0.35)
+    monkeypatch.setattr(openings, "outlined_by_reveal", lambda face, box: False)
     assert windows_found() == 8
+
+
+def test_a_windows_reveal_is_read_where_its_wall_is_an_outside_wall_beside_a_partition():
+    """A 3 m wall is a partition's face along its first 1.5 m (the other face 0.15 m
+    behind) and an outside wall beyond, with a window whose reveal shows behind it: the
+    partition's stretch, left out, does not make the whole wall read as one."""
+    from model_runtime.refine.grid import PointGrid
+    from model_runtime.refine.holes import face_points, reveal_windows
+    rng = np.random.default_rng(11)
+    x0, x1, z0, z1 = 2.1, 2.6, 1.0, 1.6
+    face = _face(rng, (0, 0), (3, 0), 0.0, 2.6, step=0.05, holes=[(x0, x1, z0, z1)])
+    other = _face(rng, (0, -0.15), (1.5, -0.15), 0.0, 2.6, step=0.04)
+    xyz = np.r_[face, other, _window_reveal(rng, x0, x1, z0, z1, depth=0.2, step=0.02)]
+    wall = Wall(0, (0.0, 0.0, 0.0), (3.0, 0.0, 0.0), 2.6)
+    seen = face_points(PointGrid(xyz), wall)
+    assert reveal_windows(seen, wall) == []  # read over the whole wall, the other face fills what is behind it
+    (s0, s1, b0, b1), = reveal_windows(seen, wall, [(0.0, 1.5)])
+    assert (s0, s1, b0, b1) == pytest.approx((x0, x1, z0, z1), abs=0.03)
+
+
+def test_a_window_its_reveal_outlines_is_its_outline_not_the_faces_wider_gap(monkeypatch):
+    """The face beside a window's left jamb was missed (0.3 m of it, at the window's
+    height), and the reveal is shallow (a frame set close behind the face): the face's
+    empty run reads the window 0.3 m wider and the fit finds no jamb through the wall to
+    correct it. The reveal's points outline all four sides: the window is that outline."""
+    from model_runtime.geometric import openings
+    rng = np.random.default_rng(12)
+    x0, x1, z0, z1 = 1.5, 2.5, 1.0, 1.8
+    face = _face(rng, (0, 0), (4, 0), 0.0, 2.6, step=0.03, holes=[(x0 - 0.3, x1, z0, z1)])
+    reveal = _window_reveal(rng, x0, x1, z0, z1, depth=0.07, step=0.015)
+    reveal = reveal[reveal[:, 1] < -0.035]
+    wall = Wall(0, (0.0, 0.0, 0.0), (4.0, 0.0, 0.0), 2.6)
+    scene = Scene(walls=[wall])
+    (window,) = openings.find_openings(scene, np.r_[face, reveal]).windows
+    assert window.position[0] - window.width / 2 == pytest.approx(x0, abs=0.02)
+    assert window.position[0] + window.width / 2 == pytest.approx(x1, abs=0.02)
+    assert window.position[2] - window.height / 2 == pytest.approx(z0, abs=0.02)
+    assert window.position[2] + window.height / 2 == pytest.approx(z1, abs=0.02)
+    monkeypatch.setattr(openings, "outlined_by_reveal", lambda face, box: False)
+    (fitted,) = openings.find_openings(scene, np.r_[face, reveal]).windows
+    assert fitted.position[0] - fitted.width / 2 < x0 - 0.1  # the fit alone reads the missed stretch as window
