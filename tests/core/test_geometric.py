@@ -826,3 +826,20 @@ def test_a_window_its_reveal_outlines_is_its_outline_not_the_faces_wider_gap(mon
     monkeypatch.setattr(openings, "outlined_by_reveal", lambda face, box: False)
     (fitted,) = openings.find_openings(scene, np.r_[face, reveal]).windows
     assert fitted.position[0] - fitted.width / 2 < x0 - 0.1  # the fit alone reads the missed stretch as window
+
+
+def test_a_short_wall_left_with_an_open_end_is_a_stub_and_goes_unless_it_holds_an_opening():
+    from model_runtime.geometric import _without_stubs
+    from model_runtime.language import Window
+    corners = [(0, 0), (4, 0), (4, 3), (0, 3)]
+    room = [Wall(i, (*corners[i], 0.0), (*corners[(i + 1) % 4], 0.0), 2.5) for i in range(4)]
+    short_room = [Wall(10 + i, (*c, 0.0), (*d, 0.0), 2.5) for i, (c, d) in
+                  enumerate([((5, 0), (5.5, 0)), ((5.5, 0), (5.5, 0.4)), ((5.5, 0.4), (5, 0.4)), ((5, 0.4), (5, 0))])]
+    stub = Wall(20, (4.0, 3.0, 0.0), (4.6, 3.3, 0.0), 2.5)  # meets a corner, its other end open
+    long_open = Wall(21, (0.0, 3.0, 0.0), (-1.5, 4.0, 0.0), 2.5)  # open, but longer than a stub
+    holding = Wall(22, (4.0, 0.0, 0.0), (4.0, -0.9, 0.0), 2.5)
+    window = Window(2000, wall0_id=22, wall1_id=-1, position=(4.0, -0.45, 1.2), width=0.5, height=0.6)
+    scene = Scene(walls=room + short_room + [stub, long_open, holding], windows=[window])
+    kept = {w.id for w in _without_stubs(scene).walls}
+    assert kept == {w.id for w in scene.walls} - {20}  # a closed loop's short walls stay, as do the others
+    assert _without_stubs(Scene(walls=room)).walls == room
