@@ -51,7 +51,8 @@ CORNER_BAND = 1.4  # m below the ceiling: the points a cut corner's diagonal is 
 # has few points in a sparse scan's top 0.7 m, and the vote for its line holds against the odd cabinet top)
 STRUCTURE_POINTS = 80_000  # a denser scan is thinned to this many (a fixed draw) for its rooms and walls: the
 # histograms and votes they are read from need no more (dev scans: the same figures); its openings take every point
-STUB_LENGTH = 1.2  # m: a wall shorter than this left with an open end is a stub (`_without_stubs`)
+STUB_LENGTH = 1.2  # m: a wall shorter than this left with an open end is a stub (`_without_stubs`), as is one
+# the points cover less than FREE_WALL_CONFIDENCE
 END_TOUCH = 0.02  # m: two walls' ends this close meet
 MEASURED_BAND = 0.14  # m: how far from a measured face line the refinement looks for its surface
 
@@ -115,20 +116,22 @@ def reconstruct(xyz: np.ndarray) -> tuple[Scene, GeometricReport]:
 
 
 def _without_stubs(scene: Scene) -> Scene:
-    """The scene without its stubs: walls shorter than STUB_LENGTH with an end that meets
-    no other wall's end (within END_TOUCH), holding no door or window. Every room's loop
-    is closed; the refinement leaves a short wall open where the walls it joined moved
-    onto other surfaces — the pieces of a strip between two faces, say, taken for a
-    room (measured on the development scenes: of 16 such walls none was a wall of the
-    scan's, while of the longer ones left open three were exact)."""
+    """The scene without its stubs: walls with an end that meets no other wall's end
+    (within END_TOUCH), holding no door or window, that are shorter than STUB_LENGTH or
+    that the points cover less than a wall of no room must be (FREE_WALL_CONFIDENCE).
+    Every room's loop is closed; the refinement leaves a wall open where the walls it
+    joined moved onto other surfaces — the pieces of a strip between two faces, say,
+    taken for a room (measured on the development scenes: of the 16 such walls under
+    STUB_LENGTH none was a wall of the scan's, nor of the 4 longer ones barely covered,
+    while of the 7 others three were exact)."""
     ends = [p[:2] for w in scene.walls for p in (w.a, w.b)]
     held = {i for o in scene.doors + scene.windows for i in o.wall_ids}
 
     def open_end(p) -> bool:
         return sum(math.dist(p[:2], e) < END_TOUCH for e in ends) < 2  # itself, and another wall's
 
-    stubs = {w.id for w in scene.walls if w.id not in held and geometry.wall_vector(w)[1] < STUB_LENGTH
-             and (open_end(w.a) or open_end(w.b))}
+    stubs = {w.id for w in scene.walls if w.id not in held and (geometry.wall_vector(w)[1] < STUB_LENGTH
+             or (confidence(w) or 0.0) < FREE_WALL_CONFIDENCE) and (open_end(w.a) or open_end(w.b))}
     return replace(scene, walls=[w for w in scene.walls if w.id not in stubs]) if stubs else scene
 
 

@@ -836,10 +836,20 @@ def test_a_short_wall_left_with_an_open_end_is_a_stub_and_goes_unless_it_holds_a
     short_room = [Wall(10 + i, (*c, 0.0), (*d, 0.0), 2.5) for i, (c, d) in
                   enumerate([((5, 0), (5.5, 0)), ((5.5, 0), (5.5, 0.4)), ((5.5, 0.4), (5, 0.4)), ((5, 0.4), (5, 0))])]
     stub = Wall(20, (4.0, 3.0, 0.0), (4.6, 3.3, 0.0), 2.5)  # meets a corner, its other end open
-    long_open = Wall(21, (0.0, 3.0, 0.0), (-1.5, 4.0, 0.0), 2.5)  # open, but longer than a stub
+    long_open = Wall(21, (0.0, 3.0, 0.0), (-1.5, 4.0, 0.0), 2.5, extra={"confidence": "0.6"})  # longer than a stub
     holding = Wall(22, (4.0, 0.0, 0.0), (4.0, -0.9, 0.0), 2.5)
     window = Window(2000, wall0_id=22, wall1_id=-1, position=(4.0, -0.45, 1.2), width=0.5, height=0.6)
     scene = Scene(walls=room + short_room + [stub, long_open, holding], windows=[window])
     kept = {w.id for w in _without_stubs(scene).walls}
     assert kept == {w.id for w in scene.walls} - {20}  # a closed loop's short walls stay, as do the others
     assert _without_stubs(Scene(walls=room)).walls == room
+
+
+def test_a_long_wall_left_open_is_a_stub_only_where_the_points_barely_cover_it():
+    from model_runtime.geometric import _without_stubs
+    corners = [(0, 0), (4, 0), (4, 3), (0, 3)]
+    room = [Wall(i, (*corners[i], 0.0), (*corners[(i + 1) % 4], 0.0), 2.5) for i in range(4)]
+    seen = Wall(20, (0.0, 3.0, 0.0), (-1.5, 4.0, 0.0), 2.5, extra={"confidence": "0.62"})
+    barely = Wall(21, (4.0, 0.0, 0.0), (5.5, -1.0, 0.0), 2.5, extra={"confidence": "0.12"})
+    kept = {w.id for w in _without_stubs(Scene(walls=room + [seen, barely])).walls}
+    assert kept == {0, 1, 2, 3, 20}
