@@ -133,11 +133,12 @@ def test_a_window_through_a_partition_must_be_fitted_surely(monkeypatch):
     assert len(scene.doors) == 1 and [round(w.position[1], 2) for w in scene.windows] == [0.0]
 
 
-def _room_beside_half_a_wall(rng, window=(2.0, 2.6, 1.0, 1.8)):
+def _room_beside_half_a_wall(rng, window=(2.0, 2.6, 1.0, 1.8), glazing=False):
     """A 4 × 3 m room and a 3 × 1.5 m one beside it, a 0.15 m partition at x = 4…4.15
     along y = 0…1.5 only: the first room's east wall is that partition's face there and
     an outside wall beyond, where it has a window (y0, y1, z0, z1) with its reveal through
-    the wall (x = 4…4.2); ceiling 2.6 m."""
+    the wall (x = 4…4.2) — and with `glazing`, a glazing frame's cross of bars set into
+    the reveal 0.15 m behind the face; ceiling 2.6 m."""
     h = 2.6
     parts = []
     for corners, window_face in ((((0, 0), (4, 0), (4, 3), (0, 3)), 1), (((4.15, 0), (7.15, 0), (7.15, 1.5), (4.15, 1.5)), None)):
@@ -152,6 +153,11 @@ def _room_beside_half_a_wall(rng, window=(2.0, 2.6, 1.0, 1.8)):
     z, dz = (g.ravel() for g in np.meshgrid(np.arange(z0, z1, 0.02), d))
     reveal = np.concatenate([np.c_[4 + dd, s, np.full(len(s), zz)] for zz in (z0, z1)]
                             + [np.c_[4 + dz, np.full(len(z), yy), z] for yy in (y0, y1)])
+    if glazing:
+        ys, zs = np.arange(y0, y1, 0.01), np.arange(z0, z1, 0.01)
+        bars = [np.c_[np.full(len(zs), 4.15), np.full(len(zs), (y0 + y1) / 2), zs],
+                np.c_[np.full(len(ys), 4.15), ys, np.full(len(ys), (z0 + z1) / 2)]]
+        reveal = np.concatenate([reveal] + bars)
     return np.concatenate(parts + [reveal + rng.normal(0, 0.003, reveal.shape)])
 
 
@@ -168,7 +174,21 @@ def test_a_window_beside_a_partition_is_held_to_the_bar_of_a_wall_that_is_partly
     assert len(scene.windows) == 1  # …but the window is not where its wall is the partition's face
     monkeypatch.setattr(openings, "PARTLY_PARTITION_WINDOW", 1.01)
     scene, _ = reconstruct(xyz)
-    assert scene.windows == []  # held to the bar of a wall that is a partition elsewhere along it
+    assert len(scene.windows) == 1  # its reveal outlines all four sides: a window whatever its wall
+    monkeypatch.setattr(openings, "outlined_by_reveal", lambda face, box: False)
+    scene, _ = reconstruct(xyz)
+    assert scene.windows == []  # else held to the bar of a wall that is a partition elsewhere along it
+
+
+def test_a_windows_glazing_beyond_a_partitions_end_is_not_its_other_face_closed():
+    """Beyond the partition's end the points behind the wall's face at the partition's
+    depth are the window's reveal and the glazing frame set into it: the window stands."""
+    import model_runtime.geometric.openings as openings
+    xyz = _room_beside_half_a_wall(np.random.default_rng(0), glazing=True)
+    scene, _ = reconstruct(xyz)
+    assert len(scene.windows) == 1 and scene.windows[0].position[1] == pytest.approx(2.3, abs=0.03)
+    hole = (2.0, 2.6, 1.0, 1.8)
+    assert not openings._covers(0.0, 1.5, hole) and openings._covers(0.0, 2.5, hole)
 
 
 @pytest.mark.parametrize("x0, x1, z1", [(1.4, 1.9, 2.2), (1.4, 2.4, 2.45)])
