@@ -13,9 +13,10 @@ that is no door is more often a stretch of both the scan missed. Whether an open
 is in a partition is read where it is: a wall can be a partition's face along one
 stretch and an outside wall along the next (a window there must be fitted a little
 surer than one in a wall with no partition face at all). A window whose reveal
-outlines all four sides of its hole is that outline: its points are denser and
-surer than the face's edges around it, which a stretch of face the scan missed beside
-the window moves. Of two that overlap, such a window stands first, then a window whose
+outlines its hole (its sill, head and a jamb show) is that outline: its points are
+denser and surer than the face's edges around it, which a stretch of face the scan
+missed beside the window moves; outlined all round, it needs no partition's bar. Of
+two that overlap, such a window stands first, then a window whose
 reveal shows its sill (no door has one), then a door, then the better fit (of fits
 equally sure, the larger) — so an opening seen from both faces of a partition is one
 opening, fitted from the face that shows it best. (In a partition the sill does not
@@ -34,7 +35,7 @@ from ..language import DOOR_ID_BASE, WINDOW_ID_BASE, Door, Scene, Wall, Window
 from ..refine import with_confidence
 from ..refine.grid import PointGrid
 from ..refine.holes import (OPEN_SHARE, WINDOW_MIN_HEIGHT, WINDOW_WIDTH, box_shape, densities, face_density, face_points,
-                            floor_hole_kind, image_holes, outlined_by_reveal, reveal_windows)
+                            floor_hole_kind, image_holes, reveal_sides, reveal_windows)
 from ..refine.openings import FACE_BAND, HOLE_JAMB_REACH, REVEAL_DEPTH, SEARCH, fit_opening
 
 PARTITION_DEPTH = 0.4  # m: a parallel wall this close behind a face is the partition's other face
@@ -54,7 +55,7 @@ def find_openings(scene: Scene, xyz: np.ndarray) -> Scene:
     grid = PointGrid(xyz)
     candidates: list = []
     density = {}  # points per m² on each wall's face
-    outlined = set()  # ids of the window candidates whose reveal outlines their hole
+    outlined = {}  # the window candidates their reveal outlines (`_outlines`): id → the sides it shows
     behind_spans = {}  # each wall's partition faces behind it: (offset, where along it they begin, end)
     for wall in scene.walls:
         face = face_points(grid, wall)
@@ -72,8 +73,8 @@ def find_openings(scene: Scene, xyz: np.ndarray) -> Scene:
             from_floor = box[2] <= geometry.wall_base(wall) + 1e-6  # fitted as a door is: its bottom is the floor
             cls, base = (Door, DOOR_ID_BASE) if kind == "door" or from_floor else (Window, WINDOW_ID_BASE)
             candidates.append(cls(id=base + len(candidates), wall0_id=wall.id, wall1_id=-1, **box_shape(wall, box)))
-            if cls is Window and box in revealed and outlined_by_reveal(face, box):
-                outlined.add(candidates[-1].id)
+            if cls is Window and box in revealed and _outlines(sides := reveal_sides(face, box)):
+                outlined[candidates[-1].id] = sides
     walls = scene.wall_by_id()
     openings = []
     for o in candidates:
@@ -94,8 +95,8 @@ def find_openings(scene: Scene, xyz: np.ndarray) -> Scene:
         if fit.edges_found < 3 or sized is None:
             continue
         in_partition = _in_partition(sized, wall, behind_spans[wall.id])
-        # A window its reveal outlines is one whatever the wall: its reveal is read off partitions
-        if isinstance(sized, Window) and attached.id not in outlined \
+        # A window its reveal outlines all round is one whatever the wall: reveals are read off partitions
+        if isinstance(sized, Window) and not all(outlined.get(attached.id, (False,))) \
                 and sure < _window_needs(in_partition, bool(behind_spans[wall.id])):
             continue
         # A window with its sill seen stands first (no door has one) — in an outside wall: in a
@@ -120,6 +121,19 @@ def find_openings(scene: Scene, xyz: np.ndarray) -> Scene:
                   windows=[replace(o, id=WINDOW_ID_BASE + i) for i, o in enumerate(k for k in kept if isinstance(k, Window))],
                   bboxes=list(scene.bboxes))
     return without_overlaps(found)
+
+
+def _outlines(sides: tuple[bool, bool, bool, bool]) -> bool:
+    """Whether the sides a reveal shows (left, right, bottom, top: `holes.reveal_sides`)
+    outline a window, which then is that outline: its sill (no door has one), its head
+    (so its height is the window's, not where the points stop) and a jamb. Its points
+    are denser and surer than the face's edges around the hole, which a stretch of face
+    the scan missed beside it moves (measured on the development scenes: windows +0.005
+    to +0.039 with all four sides asked; with one jamb, +0.005 and +0.015 more on two
+    sets, one unchanged, one −0.004 — a window it had missed found 12 cm narrow; taken
+    without its head, an outline read windows' tops too low, −0.011 on one set)."""
+    left, right, bottom, top = sides
+    return bottom and top and (left or right)
 
 
 def _sides_near_the_hole(fitted: Window, hole: Window, wall: Wall) -> Window:

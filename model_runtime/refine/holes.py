@@ -268,24 +268,22 @@ def reveal_windows(face: Face, wall: Wall, partition_spans: list[tuple[float, fl
     return found
 
 
-def outlined_by_reveal(face: Face, box: Box) -> bool:
-    """Whether the reveal behind the face shows all four sides of the hole `box`: both
-    jambs along OUTLINE_SPREAD of its height, its sill and head along as much of its
-    width. A hole its reveal outlines so is where those points are, to the centimetre;
-    the face's edges around it are read from sparser points, and an edge of the face
-    beside the hole the scan missed reads the hole larger. (Where the reveal shows only
-    some sides, those alone are no surer than the fit: measured on the development
-    scenes, snapping them lost windows on three sets of four.)"""
+def reveal_sides(face: Face, box: Box) -> tuple[bool, bool, bool, bool]:
+    """Which sides of the hole `box` — left, right, bottom, top — the reveal behind the
+    face shows: a jamb's points along OUTLINE_SPREAD of the hole's height, a sill's or
+    head's along as much of its width. (Where it shows only some, those alone are no
+    surer than a fit: measured on the development scenes, moving a fit's edges onto
+    each side shown lost windows on three sets of four.)"""
     s, z, d, _ = face
     s0, s1, z0, z1 = box
     behind = behind_face(d) & (s > s0 - REVEAL_EDGE) & (s < s1 + REVEAL_EDGE) & (z > z0 - REVEAL_EDGE) & (z < z1 + REVEAL_EDGE)
     s, z = s[behind], z[behind]
+    shown = []
     for along, across, edge, lo, hi in ((z, s, s0, z0, z1), (z, s, s1, z0, z1), (s, z, z0, s0, s1), (s, z, z1, s0, s1)):
         at = along[np.abs(across - edge) < REVEAL_EDGE]
         bins = np.unique(((at - lo) / REVEAL_BIN).astype(np.int64))
-        if len(at) < REVEAL_MIN // 2 or len(bins) * REVEAL_BIN < OUTLINE_SPREAD * (hi - lo):
-            return False
-    return True
+        shown.append(len(at) >= REVEAL_MIN // 2 and len(bins) * REVEAL_BIN >= OUTLINE_SPREAD * (hi - lo))
+    return tuple(shown)
 
 
 def _behind_share(s, z, length: float, height: float, left_out: list[tuple[float, float]] = ()) -> float:

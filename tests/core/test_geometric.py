@@ -175,7 +175,7 @@ def test_a_window_beside_a_partition_is_held_to_the_bar_of_a_wall_that_is_partly
     monkeypatch.setattr(openings, "PARTLY_PARTITION_WINDOW", 1.01)
     scene, _ = reconstruct(xyz)
     assert len(scene.windows) == 1  # its reveal outlines all four sides: a window whatever its wall
-    monkeypatch.setattr(openings, "outlined_by_reveal", lambda face, box: False)
+    monkeypatch.setattr(openings, "reveal_sides", lambda face, box: (False,) * 4)
     scene, _ = reconstruct(xyz)
     assert scene.windows == []  # else held to the bar of a wall that is a partition elsewhere along it
 
@@ -762,12 +762,13 @@ def test_a_wall_behind_a_cabinet_is_fitted_to_its_thin_face_not_the_cabinets_spr
     assert offset_of_nearest_parallel_wall() > 0.05
 
 
-def _windows_found(tmp_path, seed: int) -> callable:
-    """A function giving how many of generated scene `seed`'s windows the geometric
-    method finds to within 5 cm, read from the dataset's file as `predict` reads it."""
+def _windows_found(tmp_path, seed: int, hard: bool = False) -> callable:
+    """A function giving how many of generated scene `seed`'s windows (a hard one, in a
+    random frame, with `hard`) the geometric method finds to within 5 cm, read from the
+    dataset's file as `predict` reads it."""
     from model_runtime.pointcloud import write_semidense_csv
     from model_runtime.predict import predict_scan
-    synth = generate_scene(seed)
+    synth = generate_scene(seed, randomize_frame=hard, difficulty="hard" if hard else "normal")
     path = write_semidense_csv(tmp_path / f"{seed}.csv.gz", synth.xyz, synth.inv_dist_std, synth.dist_std)
 
     def found() -> int:
@@ -777,15 +778,15 @@ def _windows_found(tmp_path, seed: int) -> callable:
 
 
 def test_a_windows_side_fitted_far_outside_its_hole_goes_back_onto_the_holes(tmp_path, monkeypatch):
-    # A development scene: beside its 1.42 m window the scan missed the face below the
-    # window's head for 0.66 m, so the window's empty run reaches on past its jamb to the
-    # wall's end; the face image took only the columns with wall below the sill, and has
-    # the window's side.
+    # A development scene (hard): beside one of its windows the scan missed the face at the
+    # window's height, so the window's empty run reaches on past its jamb; the face image
+    # took only the columns with wall below the sill, and has the window's side (its
+    # reveal shows too little of it to outline it).
     import model_runtime.geometric.openings as openings
-    windows_found = _windows_found(tmp_path, 3_300_017)
-    assert windows_found() == 1
+    windows_found = _windows_found(tmp_path, 3_400_014, hard=True)
+    assert windows_found() == 4
     monkeypatch.setattr(openings, "SIDE_GROWTH", 1e9)  # the fit's sides as they are
-    assert windows_found() == 0
+    assert windows_found() == 3
 
 
 def test_of_two_overlapping_fits_equally_sure_the_larger_stands(tmp_path):
@@ -803,7 +804,7 @@ def test_a_low_window_its_reveal_outlines_stands_at_its_outlines_height(tmp_path
     import model_runtime.geometric.openings as openings
     windows_found = _windows_found(tmp_path, 3_100_002)
     assert windows_found() == 9
-    monkeypatch.setattr(openings, "outlined_by_reveal", lambda face, box: False)
+    monkeypatch.setattr(openings, "reveal_sides", lambda face, box: (False,) * 4)
     assert windows_found() == 8
 
 
@@ -843,9 +844,15 @@ def test_a_window_its_reveal_outlines_is_its_outline_not_the_faces_wider_gap(mon
     assert window.position[0] + window.width / 2 == pytest.approx(x1, abs=0.02)
     assert window.position[2] - window.height / 2 == pytest.approx(z0, abs=0.02)
     assert window.position[2] + window.height / 2 == pytest.approx(z1, abs=0.02)
-    monkeypatch.setattr(openings, "outlined_by_reveal", lambda face, box: False)
+    # One jamb hidden (a curtain gathered there): its sill, head and the other jamb outline it still.
+    (window,) = openings.find_openings(scene, np.r_[face, reveal[reveal[:, 0] < x1 - 0.02]]).windows
+    assert window.position[0] - window.width / 2 == pytest.approx(x0, abs=0.02)
+    assert window.height == pytest.approx(z1 - z0, abs=0.02)
+    monkeypatch.setattr(openings, "reveal_sides", lambda face, box: (False,) * 4)
     (fitted,) = openings.find_openings(scene, np.r_[face, reveal]).windows
     assert fitted.position[0] - fitted.width / 2 < x0 - 0.1  # the fit alone reads the missed stretch as window
+    (fitted,) = openings.find_openings(scene, np.r_[face, reveal[reveal[:, 0] < x1 - 0.02]]).windows
+    assert fitted.position[0] - fitted.width / 2 < x0 - 0.1
 
 
 def test_a_short_wall_left_with_an_open_end_is_a_stub_and_goes_unless_it_holds_an_opening():
