@@ -27,6 +27,9 @@ MIN_BIN, MAX_BIN = 0.01, 0.15  # m: histogram bins, chosen from the wall's point
 POINTS_PER_BIN = 4.0  # the density a bin should see on a wall without a hole
 REVEAL_DEPTH = (0.03, 0.35)  # m behind the face: where an opening's reveal (its faces through the wall) lies
 REVEAL_EDGE = 0.06  # m: a reveal's points lie this close to the hole's edges
+BETWEEN_FACES = 0.01  # m: a door's reveal between its two walls' faces lies this far inside each (a partition is
+# 10-15 cm thick, and its jambs' points crowd to their edges at the faces; measured: dev doors +0.006 to +0.018
+# against REVEAL_DEPTH's 3 cm, which left 4-9 cm of a thin partition's depth to its jambs)
 REVEAL_SURFACE_POINTS = 6  # points on a sill, head or jamb, at least
 REVEAL_SURFACE_BAND = 0.03  # m: and this close to its place
 REVEAL_SURFACE_BIN = 0.05  # m: across the hole, in bins of this
@@ -115,7 +118,7 @@ def fit_opening(grid: PointGrid, opening: Opening, wall: Wall, behind: Wall | No
     faces = [np.abs(d) < FACE_BAND] + ([np.abs(d - far) < FACE_BAND] if behind is not None else [])
     if behind is not None:  # the reveal: inside the wall, between its faces, or behind the one face
         depth = d * np.sign(far)
-        reveal = (depth > REVEAL_DEPTH[0]) & (depth < abs(far) - REVEAL_DEPTH[0])
+        reveal = (depth > BETWEEN_FACES) & (depth < abs(far) - BETWEEN_FACES)
     else:
         reveal = behind_face(d)
 

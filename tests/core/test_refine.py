@@ -579,3 +579,27 @@ def test_a_windows_jambs_are_read_through_the_wall_not_on_its_glazing_frame():
     predicted = Window(2000, 0, -1, (2.1, 0.0, 1.5), 1.1, 1.0)
     window = fit_opening(grid, predicted, walls[0], None, face_density(face_points(grid, walls[0]), walls[0])).opening
     assert window.width == pytest.approx(1.2, abs=0.02) and window.position[0] == pytest.approx(2.1, abs=0.01)
+
+
+def test_a_doors_jambs_through_a_thin_partition_are_read_close_to_its_faces():
+    """A door through a 12 cm partition: its jambs' points crowd to their edges at the two
+    faces (within 2 cm of each), and on both faces something stands in the doorway by the
+    left jamb (an open leaf, its frame), so both faces' empty runs start 6 cm inside the
+    hole. The jamb still shows the hole's edge: the reveal between the faces is read to
+    within 1 cm of each."""
+    from model_runtime.refine.openings import HOLE_JAMB_REACH, fit_opening
+    rng = np.random.default_rng(21)
+    x0, x1, top = 1.0, 1.9, 2.05
+    near = _plane_points(rng, (0, 0), (4, 0), 0.0, 2.5, holes=[(x0, x1, -1.0, top)])
+    far = _plane_points(rng, (0, -0.12), (4, -0.12), 0.0, 2.5, holes=[(x0, x1, -1.0, top)])
+    z = np.arange(0.05, top, 0.02)
+    jambs = [np.c_[np.full(len(z), x), np.full(len(z), -dd), z] for x in (x0, x1) for dd in (0.005, 0.015, 0.105, 0.115)]
+    in_the_way = [np.c_[np.full(len(z), x), np.full(len(z), y), z] for x in (x0 + 0.03, x0 + 0.05) for y in (0.005, -0.125)]
+    xyz = np.concatenate([near, far] + jambs + in_the_way)
+    xyz = xyz + rng.normal(0, 0.002, xyz.shape)
+    wall, behind = Wall(0, (0.0, 0.0, 0.0), (4.0, 0.0, 0.0), 2.5), Wall(1, (4.0, -0.12, 0.0), (0.0, -0.12, 0.0), 2.5)
+    door = Door(1000, wall0_id=0, wall1_id=1, position=(1.48, -0.06, 1.02), width=0.82, height=2.04)
+    grid = PointGrid(xyz)
+    fitted = fit_opening(grid, door, wall, behind, 600.0, jamb_reach=HOLE_JAMB_REACH).opening
+    assert fitted.position[0] - fitted.width / 2 == pytest.approx(x0, abs=0.015)
+    assert fitted.position[0] + fitted.width / 2 == pytest.approx(x1, abs=0.015)
