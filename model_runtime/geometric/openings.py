@@ -65,8 +65,7 @@ def find_openings(scene: Scene, xyz: np.ndarray) -> Scene:
         # read only where no partition's other face lies behind the wall.
         revealed = reveal_windows(face, wall, [(s0, s1) for _, s0, s1 in behind])
         holes = image_holes(face, wall) + [("window", box) for box in revealed]
-        if behind:
-            # (a window only where the partition lies behind it: beyond, what is behind the face is its reveal)
+        if behind:  # no opening where the partition's other face is seen closed behind the hole (`_covers`)
             holes = [(kind, box) for kind, box in holes
                      if not any(_closed_at(face, d, box) for d, s0, s1 in behind if kind == "door" or _covers(s0, s1, box))]
         for kind, box in holes:
@@ -107,9 +106,9 @@ def find_openings(scene: Scene, xyz: np.ndarray) -> Scene:
     kept: list = []
     # Of two that overlap, a window its reveal outlines, then one in an outside wall whose
     # sill the reveal shows, then a door (a hole from the floor is the surer sign than a
-    # window's), else the surer fit —
-    # and of fits equally sure (to SURE_STEP), the larger: the whole hole, not a part of it
-    # (the image can split a window into runs its reveal outlines as one).
+    # window's), else the surer fit — and of fits equally sure (to SURE_STEP), the larger:
+    # the whole hole, not a part of it (the image can split a window into runs its reveal
+    # outlines as one).
     for _, o in sorted(openings, key=lambda ro: (ro[0], -round(float(ro[1].extra.get("confidence", 0)) / SURE_STEP),
                                                  -ro[1].width * ro[1].height)):
         if _twin(o, kept, walls) is None and not geometry.check_openings(
@@ -219,9 +218,10 @@ def _in_partition(o, wall: Wall, behind: list[tuple[float, float, float]]) -> bo
 
 def _covers(s0: float, s1: float, box) -> bool:
     """Whether a partition face behind, from s0 to s1 along the wall, lies behind at least
-    PARTITION_COVER of the hole `box`: beyond its ends the wall is an outside wall, and
-    the points behind its face there are a window's reveal and the glazing frame set
-    into it, which `_closed_at` would read as the other face closed (measured on the
+    PARTITION_COVER of the hole `box` — asked of a window before its other face is looked
+    at: beyond the partition's ends the wall is an outside wall, and the points behind
+    its face there are a window's reveal and the glazing frame set into it, which
+    `_closed_at` would read as the other face closed (measured on the
     development scenes: windows +0.004 to +0.009 on three sets of four; for doors, whose
     holes through a partition the other face's span can end short of, no gain)."""
     return min(box[1], s1) - max(box[0], s0) >= PARTITION_COVER * (box[1] - box[0])
