@@ -239,10 +239,7 @@ def reveal_windows(face: Face, wall: Wall, partition_spans: list[tuple[float, fl
     along the next."""
     s, z, d, length = face
     base = geometry.wall_base(wall)
-    outside = np.ones(len(s), bool)
-    for s0, s1 in partition_spans:
-        outside &= (s < s0) | (s > s1)
-    behind = behind_face(d) & (z > base + 0.1) & (z < base + wall.height - 0.05) & outside
+    behind = behind_face(d) & (z > base + 0.1) & (z < base + wall.height - 0.05) & _outside(s, partition_spans)
     if np.count_nonzero(behind) < REVEAL_MIN or length < 0.5:
         return []
     if _behind_share(s[behind], z[behind] - base, length, wall.height, partition_spans) > BEHIND_PARTITION:
@@ -293,11 +290,16 @@ def _behind_share(s, z, length: float, height: float, left_out: list[tuple[float
     along most of the wall fills little of its area."""
     nu, nz = max(1, int(length / BEHIND_CELL)), max(1, int(height / BEHIND_CELL))
     image = _image(s, z, nu, nz, BEHIND_CELL)
-    centres = (np.arange(nu) + 0.5) * BEHIND_CELL
-    kept = np.ones(nu, bool)
-    for s0, s1 in left_out:
-        kept &= (centres < s0) | (centres > s1)
+    kept = _outside((np.arange(nu) + 0.5) * BEHIND_CELL, left_out)  # the columns, by their centres
     return float(image[kept].mean()) if kept.any() else 1.0
+
+
+def _outside(s: np.ndarray, spans) -> np.ndarray:
+    """Which of the places `s` along a wall lie outside every stretch (s0, s1) of `spans`."""
+    outside = np.ones(len(s), bool)
+    for s0, s1 in spans:
+        outside &= (s < s0) | (s > s1)
+    return outside
 
 
 def densities(s, z, box) -> tuple[float, float]:
