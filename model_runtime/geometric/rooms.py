@@ -37,6 +37,7 @@ POINTS_PER_BIN = 1.5  # expected points per coverage bin on a wall: a sparse sca
 EDGE_BAND = 0.03  # m: points this close to a line lie on it
 TOP_Z = (0.4, 0.06)  # m below the local ceiling: where a wall's points reach and furniture's rarely do
 TOP_SUPPORT = 0.15  # share of a cell edge with points just under the ceiling for it to be a wall
+CONTINUED_TOP = 0.08  # …or this much, where it continues a wall along its line (`_continued`)
 WALL_COVERAGE = 0.5  # share of a cell edge with points along it for the edge to be a wall
 BEHIND_REACH = (0.35, 1.2)  # m: how far behind a wardrobe's front the wall it stands against is
 PARTITION_MAX = 0.32  # m: a cell this thin between two walls is the inside of a partition
@@ -141,15 +142,19 @@ def wall_edges(xyz: np.ndarray, xs: np.ndarray, ys: np.ndarray, ceiling: np.ndar
         body_near, top_near = _line_lookup(body, axis), _line_lookup(top, axis)
         high_near = _line_lookup(high, axis) if high is not None else None
         reaches_room = np.zeros_like(walls)
+        continues = np.zeros_like(walls)  # covered, and seen a little near the ceiling
         for i, c in enumerate(lines):
             covered = _coverage(body_near(c), lo, n, step)
             reaches = _coverage(top_near(c), lo, n, step)
             reaches_high = _coverage(high_near(c), lo, n, step) if high_near else None
             for j in range(len(other) - 1):
                 a, b = bins[j], max(bins[j + 1], bins[j] + 1)
-                walls[i, j] = covered[a:b].mean() >= WALL_COVERAGE and reaches[a:b].mean() >= TOP_SUPPORT
+                continues[i, j] = covered[a:b].mean() >= WALL_COVERAGE and reaches[a:b].mean() >= CONTINUED_TOP
+                walls[i, j] = continues[i, j] and reaches[a:b].mean() >= TOP_SUPPORT
                 if reaches_high is not None:
                     reaches_room[i, j] = walls[i, j] and reaches_high[a:b].mean() >= TOP_SUPPORT
+        for i in range(len(lines)):
+            _continued(walls[i], continues[i])
         if high is not None:
             for i, c in enumerate(lines):
                 behind = (np.abs(lines - c) > BEHIND_REACH[0]) & (np.abs(lines - c) < BEHIND_REACH[1])
@@ -161,6 +166,25 @@ def wall_edges(xyz: np.ndarray, xs: np.ndarray, ys: np.ndarray, ceiling: np.ndar
         for i in range(len(lines)):
             _fill_gaps(walls[i], np.diff(other), _crossed(across, lines, i))
     return Grid(xs, ys, wall_x, wall_y)
+
+
+def _continued(edges: np.ndarray, continues: np.ndarray) -> None:
+    """A line's edges that `continue` a wall edge — an unbroken run of them along the line
+    holds one — become wall: covered, and seen near the ceiling at least CONTINUED_TOP of
+    their length. A partition's top the scan saw sparsely along part of it would leave
+    gaps the rooms on both sides flood through as one; furniture standing on the line
+    is covered too, but has nothing near the ceiling (measured on the development
+    scenes: walls +0.022 and +0.014 on two sets, the other two unchanged or −0.002; with
+    no top asked, −0.012 and −0.016 on the clean sets: a cabinet's front continued the
+    wall it stands in line with)."""
+    j = 0
+    while j < len(continues):
+        k = j
+        while k < len(continues) and continues[k]:
+            k += 1
+        if edges[j:k].any():
+            edges[j:k] = True
+        j = k + 1
 
 
 def _crossed(across: np.ndarray, lines: np.ndarray, i: int) -> np.ndarray:

@@ -252,6 +252,30 @@ def test_a_corridors_width_between_two_walls_of_a_line_is_not_filled_as_a_missed
         assert grid.wall_x[1].tolist() == [True, walled, True]
 
 
+def test_a_partitions_stretch_seen_sparsely_near_the_ceiling_continues_its_wall_and_a_cabinets_front_does_not():
+    """The line x = 3 is a wall from y = 0 to 2 (its face seen up to the ceiling, 2.5 m).
+    From y = 2 to 4 the scan saw the face below but only a tenth of its top: a wall still,
+    continuing the first stretch. A cabinet's front on the line (covered to 0.9 m, nothing
+    near the ceiling) does not continue it, nor is a sparsely topped stretch a wall where
+    no wall on its line runs into it."""
+    from model_runtime.geometric.rooms import wall_edges
+    rng = np.random.default_rng(7)
+
+    def face(y0, y1, z1=2.5, top_every=None):  # points on x = 3 from y0 to y1, floor to z1
+        y, z = rng.uniform(y0, y1, 6000), rng.uniform(0.0, z1, 6000)
+        if top_every is not None:  # near the ceiling only in every `top_every`-th 5 cm of the stretch
+            keep = (z < 2.1) | (np.floor(y / 0.05).astype(int) % top_every == 0)
+            y, z = y[keep], z[keep]
+        return np.c_[np.full(len(y), 3.0), y, z]
+
+    xs, ys = np.array([0.0, 3.0, 6.0]), np.array([0.0, 2.0, 4.0])
+    for stretch, walled in ((face(2, 4, top_every=10), [True, True]), (face(2, 4, z1=0.9), [True, False])):
+        xyz = np.concatenate([face(0, 2), stretch])
+        assert wall_edges(xyz, xs, ys, np.full(len(xyz), 2.5)).wall_x[1].tolist() == walled
+    alone = np.concatenate([face(2, 4, top_every=10), face(0, 4) - [3.0, 0.0, 0.0]])  # and a wall at x = 0
+    assert wall_edges(alone, xs, ys, np.full(len(alone), 2.5)).wall_x[1].tolist() == [False, False]
+
+
 def test_a_cells_floor_seen_encloses_it_beside_a_cut_corner():
     """An octagonal room's corner cell: its walls ahead are the straight wall to the east
     and the one to the north; west and south it meets only the diagonal, which no grid
