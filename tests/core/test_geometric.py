@@ -814,11 +814,18 @@ def test_a_windows_side_fitted_far_outside_its_hole_goes_back_onto_the_holes(tmp
 
 
 def test_of_two_overlapping_fits_equally_sure_the_larger_stands(tmp_path):
-    # A development scene: its 2.7 m window's face image is two runs of columns (1.76-2.27,
-    # 3.31-4.34 m) while its reveal outlines it whole; all three fits are as sure (0.95),
-    # and the first part fitted stood (4 of the 7 windows found), the whole window
-    # overlapping it left out.
-    assert _windows_found(tmp_path, 3_300_000)() == 5
+    # A development scene: a 2 m window whose face image is two runs of columns (two parts,
+    # each fitted as sure as the whole): the whole stands, to 6 cm; taking the first part
+    # fitted, the parts stood, 1.3 m from it.
+    from model_runtime.metrics.distance import pairwise_distances, scene_corners
+    from model_runtime.pointcloud import write_semidense_csv
+    from model_runtime.predict import predict_scan
+    synth = generate_scene(3_100_017)
+    path = write_semidense_csv(tmp_path / "scan.csv.gz", synth.xyz, synth.inv_dist_std, synth.dist_std)
+    scene, _ = predict_scan(path, method="geometric")
+    whole = [i for i, w in enumerate(synth.scene.windows) if abs(w.width - 1.98) < 0.01]
+    distances = pairwise_distances(scene_corners(scene)["window"], scene_corners(synth.scene)["window"])
+    assert len(whole) == 1 and distances[:, whole[0]].min() <= 0.06
 
 
 def test_a_low_window_its_reveal_outlines_stands_at_its_outlines_height(tmp_path, monkeypatch):
