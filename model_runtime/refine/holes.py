@@ -124,12 +124,13 @@ def image_holes(face: Face, wall: Wall) -> list[tuple[str, Box]]:
         if WINDOW_WIDTH[0] <= width <= WINDOW_WIDTH[1]:
             tops = [np.argmax(occupied[k, door_rows:]) + door_rows if occupied[k, door_rows:].any() else nz
                     for k in range(k0, k1)]
-            top = float(median(tops)) * cell
+            top_row = float(median(tops))
+            top = top_row * cell
             box = (k0 * cell, k1 * cell, base, base + top)
             kind = floor_hole_kind(width, top - cell)  # the image's top is a cell coarse
             # An open leaf can stand in front of a door, so what hides a door is not asked (its
             # reveal is) — unless only its lower part is hidden: furniture under a window.
-            if kind == "door" and _hidden_below_only(hidden, k0, k1, int(top / cell), cell):
+            if kind == "door" and _hidden_below_only(hidden, k0, k1, int(top_row), cell):
                 continue
             if not kind or top >= wall.height - 0.02:
                 continue
@@ -155,11 +156,13 @@ def image_holes(face: Face, wall: Wall) -> list[tuple[str, Box]]:
             continue
         # The rows most of the run's columns agree are open: a patch the scan missed above
         # or below part of a window lengthens only some columns' gaps.
-        z0 = _quantile([spans[k][0] for k in range(k0, k1)], SPAN_AGREE) * cell
-        z1 = _quantile([spans[k][1] for k in range(k0, k1)], 1 - SPAN_AGREE) * cell
+        # (Rows, not heights, are rounded down: a row's height over the cell can come out a hair under it.)
+        r0 = _quantile([spans[k][0] for k in range(k0, k1)], SPAN_AGREE)
+        r1 = _quantile([spans[k][1] for k in range(k0, k1)], 1 - SPAN_AGREE)
+        z0, z1 = r0 * cell, r1 * cell
         if z1 - z0 < WINDOW_MIN_HEIGHT:  # the columns' gaps agree on too little (or on nothing: z1 < z0)
             continue
-        i0, i1 = int(z0 / cell), max(int(z1 / cell), int(z0 / cell) + 1)
+        i0, i1 = int(r0), max(int(r1), int(r0) + 1)
         k0, k1 = _trimmed(spans, k0, k1, i0, i1)
         k0, k1 = _widened(occupied, k0, k1, i0, i1)
         if (k1 - k0) * cell > WINDOW_WIDTH[1]:

@@ -828,6 +828,22 @@ def test_of_two_overlapping_fits_equally_sure_the_larger_stands(tmp_path):
     assert len(whole) == 1 and distances[:, whole[0]].min() <= 0.06
 
 
+def test_a_windows_rows_are_not_lost_to_rounding_its_height_over_the_cell(tmp_path):
+    # A development scene: the rows a window's columns agree are open (14 to 27) came out as
+    # 26.99999 when taken as a height and divided by the cell again, so its top row was
+    # dropped, its sparsely seen jamb column trimmed and the 0.66 m window read 0.27 m wide:
+    # too narrow to stand.
+    from model_runtime.metrics.distance import pairwise_distances, scene_corners
+    from model_runtime.pointcloud import write_semidense_csv
+    from model_runtime.predict import predict_scan
+    synth = generate_scene(3_300_000)
+    path = write_semidense_csv(tmp_path / "scan.csv.gz", synth.xyz, synth.inv_dist_std, synth.dist_std)
+    scene, _ = predict_scan(path, method="geometric")
+    window = [i for i, w in enumerate(synth.scene.windows) if abs(w.width - 0.661) < 0.001]
+    distances = pairwise_distances(scene_corners(scene)["window"], scene_corners(synth.scene)["window"])
+    assert len(window) == 1 and distances[:, window[0]].min() <= 0.05
+
+
 def test_a_low_window_its_reveal_outlines_stands_at_its_outlines_height(tmp_path, monkeypatch):
     # A development scene with a 1.2 × 0.36 m window: the face image shows its hole 0.36 m
     # high, the fit onto its sill and head 0.34 m — under the 0.35 m a window's hole is at
