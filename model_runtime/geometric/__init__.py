@@ -53,7 +53,6 @@ STRUCTURE_POINTS = 80_000  # a denser scan is thinned to this many (a fixed draw
 # histograms and votes they are read from need no more (dev scans: the same figures); its openings take every point
 STUB_LENGTH = 1.2  # m: a wall shorter than this left with an open end is a stub (`_without_stubs`), as is one
 # the points cover less than FREE_WALL_CONFIDENCE
-UNSEEN_WALL = 0.05  # a room's wall the points cover less than this (`confidence`) is none (`_on_their_points`)
 END_TOUCH = 0.02  # m: two walls' ends this close meet
 MEASURED_BAND = 0.14  # m: how far from a measured face line the refinement looks for its surface
 
@@ -107,24 +106,13 @@ def reconstruct(xyz: np.ndarray) -> tuple[Scene, GeometricReport]:
     scene = Scene(walls=walls)
     # Walls of rooms keep their room's floor and ceiling (read over its whole area, surer than beside each wall).
     scene, _ = refine_scene(scene, xyz, RefineOptions(band=MEASURED_BAND, measured=True, keep_levels=bool(loops)))
-    scene = _on_their_points(scene, of_rooms=bool(loops))
-    if not scene.walls:
-        report.notes.append("no walls found in the points")
-        return Scene(), report
+    if not loops:  # walls on their own must stand on their points: noise makes lines too
+        scene = Scene(walls=[w for w in scene.walls if (confidence(w) or 0.0) >= FREE_WALL_CONFIDENCE])
+        if not scene.walls:
+            report.notes.append("no walls found in the points")
+            return Scene(), report
     scene = find_openings(scene, full)
     return (_without_stubs(scene) if loops else scene), report
-
-
-def _on_their_points(scene: Scene, of_rooms: bool) -> Scene:
-    """The walls the points show: a wall of no room (a partial scan's) covered at least
-    FREE_WALL_CONFIDENCE, noise makes lines too; a room's at least UNSEEN_WALL. Below
-    that, the grid took a sparse line of clutter (a wardrobe's side, a shelf) for a wall
-    and the room's loop ran along it, which the refinement, fitting the whole face,
-    finds almost bare (measured on the development scenes: of 36 such walls one was a
-    wall of the scan's; dropping them, walls +0.005 to +0.014 on the four sets, the
-    openings unchanged)."""
-    least = UNSEEN_WALL if of_rooms else FREE_WALL_CONFIDENCE
-    return replace(scene, walls=[w for w in scene.walls if (confidence(w) or 0.0) >= least])
 
 
 def _without_stubs(scene: Scene) -> Scene:

@@ -927,11 +927,3 @@ def test_a_long_wall_left_open_is_a_stub_only_where_the_points_barely_cover_it()
     barely = Wall(21, (4.0, 0.0, 0.0), (5.5, -1.0, 0.0), 2.5, extra={"confidence": "0.12"})
     kept = {w.id for w in _without_stubs(Scene(walls=room + [seen, barely])).walls}
     assert kept == {0, 1, 2, 3, 20}
-
-
-def test_a_rooms_wall_the_points_barely_show_is_none_and_a_free_wall_needs_more():
-    from model_runtime.geometric import FREE_WALL_CONFIDENCE, UNSEEN_WALL, _on_their_points
-    walls = [Wall(i, (float(i), 0.0, 0.0), (float(i), 2.0, 0.0), 2.5, extra={"confidence": f"{c:.2f}"})
-             for i, c in enumerate([0.0, UNSEEN_WALL / 2, UNSEEN_WALL, 0.2, FREE_WALL_CONFIDENCE, 0.9])]
-    assert [w.id for w in _on_their_points(Scene(walls=walls), of_rooms=True).walls] == [2, 3, 4, 5]
-    assert [w.id for w in _on_their_points(Scene(walls=walls), of_rooms=False).walls] == [4, 5]
