@@ -120,7 +120,8 @@ def wall_edges(xyz: np.ndarray, xs: np.ndarray, ys: np.ndarray, ceiling: np.ndar
     """Which edges of the grid the points show as walls: covered along at least WALL_COVERAGE
     of their length by points of any height, and reaching up to the ceiling somewhere
     along it (TOP_SUPPORT of it near the ceiling): furniture stands against walls, and
-    its faces are covered too, but it stops short of the ceiling. Where the ceiling
+    its faces are covered too, but it stops short of the ceiling (an edge that continues
+    a wall along its line needs less of it: `_continued`). Where the ceiling
     above a wardrobe was barely scanned its top reads as the ceiling, and its front as
     a wall; so with `room_ceiling` (`ceiling_map`'s second map) an edge that reaches
     only the low local ceiling, not the room's, is furniture where a line BEHIND_REACH
