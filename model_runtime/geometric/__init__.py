@@ -42,7 +42,7 @@ from .corners import cut_corners
 from .directions import from_oblique, to_oblique, wall_normals
 from .openings import find_openings
 from .partitions import separate_shared_lines
-from .rooms import FLOOR_Z, PARTITION_MAX, ceiling_map, face_lines, free_walls, room_cells, room_loops, wall_edges, walls_of_rooms
+from .rooms import FLOOR_Z, ceiling_map, face_lines, free_walls, room_cells, room_loops, wall_edges, walls_of_rooms
 
 CEILING_ABOVE = 1.8  # m: no ceiling is lower
 CEILING_SHARE = 0.3  # of the strongest level above CEILING_ABOVE, for the highest to be the ceiling
@@ -53,8 +53,6 @@ STRUCTURE_POINTS = 80_000  # a denser scan is thinned to this many (a fixed draw
 # histograms and votes they are read from need no more (dev scans: the same figures); its openings take every point
 STUB_LENGTH = 1.2  # m: a wall shorter than this left with an open end is a stub (`_without_stubs`), as is one
 # the points cover less than FREE_WALL_CONFIDENCE
-UNSEEN_WALL = 0.05  # a room's wall the points cover less than this (`confidence`), no partition's face, is none
-FACE_APART = (0.03, PARTITION_MAX)  # m: a partition's two faces stand this far apart
 END_TOUCH = 0.02  # m: two walls' ends this close meet
 MEASURED_BAND = 0.14  # m: how far from a measured face line the refinement looks for its surface
 
@@ -108,41 +106,13 @@ def reconstruct(xyz: np.ndarray) -> tuple[Scene, GeometricReport]:
     scene = Scene(walls=walls)
     # Walls of rooms keep their room's floor and ceiling (read over its whole area, surer than beside each wall).
     scene, _ = refine_scene(scene, xyz, RefineOptions(band=MEASURED_BAND, measured=True, keep_levels=bool(loops)))
-    scene = _on_their_points(scene, of_rooms=bool(loops))
-    if not scene.walls:
-        report.notes.append("no walls found in the points")
-        return Scene(), report
+    if not loops:  # walls on their own must stand on their points: noise makes lines too
+        scene = Scene(walls=[w for w in scene.walls if (confidence(w) or 0.0) >= FREE_WALL_CONFIDENCE])
+        if not scene.walls:
+            report.notes.append("no walls found in the points")
+            return Scene(), report
     scene = find_openings(scene, full)
     return (_without_stubs(scene) if loops else scene), report
-
-
-def _on_their_points(scene: Scene, of_rooms: bool) -> Scene:
-    """The walls the points show: a wall of no room (a partial scan's) covered at least
-    FREE_WALL_CONFIDENCE, noise makes lines too; a room's at least UNSEEN_WALL unless it
-    is a face of a partition (`_partition_face`). Below that, on its own, the grid took a
-    sparse line of clutter (a wardrobe's side, a shelf) for a wall and the room's loop ran
-    along it, which the refinement, fitting the whole face, finds almost bare; a
-    partition's two faces seen barely are still the wall between two rooms (measured on
-    the development scenes: of 36 such walls one was a wall of the scan's, and dropping
-    them took walls +0.005 to +0.014 on the four sets; on the real lidar scan they were
-    the partitions between its rooms, which now stand)."""
-    least = UNSEEN_WALL if of_rooms else FREE_WALL_CONFIDENCE
-    return replace(scene, walls=[w for w in scene.walls if (confidence(w) or 0.0) >= least
-                                 or (of_rooms and _partition_face(w, scene.walls))])
-
-
-def _partition_face(wall: Wall, walls: list[Wall]) -> bool:
-    """Whether another wall stands parallel to `wall`, FACE_APART from it, along at least
-    half of it: the other face of the partition it is a face of."""
-    length = geometry.wall_vector(wall)[1]
-    for other in walls:
-        if other is wall or not geometry.are_parallel(wall, other):
-            continue
-        (s0, d0), (s1, d1) = geometry.offset_on_wall(other.a, wall), geometry.offset_on_wall(other.b, wall)
-        lo, hi = sorted((s0, s1))
-        if FACE_APART[0] < abs(d0 + d1) / 2 <= FACE_APART[1] and min(hi, length) - max(lo, 0.0) >= 0.5 * length:
-            return True
-    return False
 
 
 def _without_stubs(scene: Scene) -> Scene:

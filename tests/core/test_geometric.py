@@ -927,19 +927,3 @@ def test_a_long_wall_left_open_is_a_stub_only_where_the_points_barely_cover_it()
     barely = Wall(21, (4.0, 0.0, 0.0), (5.5, -1.0, 0.0), 2.5, extra={"confidence": "0.12"})
     kept = {w.id for w in _without_stubs(Scene(walls=room + [seen, barely])).walls}
     assert kept == {0, 1, 2, 3, 20}
-
-
-def test_a_rooms_wall_the_points_barely_show_is_none_unless_it_is_a_partitions_face():
-    from model_runtime.geometric import FREE_WALL_CONFIDENCE, UNSEEN_WALL, _on_their_points
-
-    def wall(i, x, c, y=(0.0, 2.0)):
-        return Wall(i, (x, y[0], 0.0), (x, y[1], 0.0), 2.5, extra={"confidence": f"{c:.2f}"})
-    walls = [wall(i, float(i), c) for i, c in enumerate([0.0, UNSEEN_WALL / 2, UNSEEN_WALL, 0.2, FREE_WALL_CONFIDENCE])]
-    assert [w.id for w in _on_their_points(Scene(walls=walls), of_rooms=True).walls] == [2, 3, 4]
-    assert [w.id for w in _on_their_points(Scene(walls=walls), of_rooms=False).walls] == [4]
-    # A partition's two faces, 8 cm apart, both barely seen, stand: the wall between two rooms;
-    # a second wall on the very same line (the next room's) is no other face.
-    faces = [wall(0, 5.0, 0.03), wall(1, 5.08, 0.04, y=(2.0, 0.0))]
-    assert len(_on_their_points(Scene(walls=faces), of_rooms=True).walls) == 2
-    same_line = [wall(0, 5.0, 0.03), wall(1, 5.0, 0.04, y=(2.0, 0.0))]
-    assert _on_their_points(Scene(walls=same_line), of_rooms=True).walls == []
