@@ -38,6 +38,7 @@ EDGE_BAND = 0.03  # m: points this close to a line lie on it
 TOP_Z = (0.4, 0.06)  # m below the local ceiling: where a wall's points reach and furniture's rarely do
 TOP_SUPPORT = 0.15  # share of a cell edge with points just under the ceiling for it to be a wall
 CONTINUED_TOP = 0.08  # …or this much, where it continues a wall along its line (`_continued`)
+SAME_FACE = 0.1  # m: a line this near a wall's line, and parallel, reads the same face (`_continued`)
 WALL_COVERAGE = 0.5  # share of a cell edge with points along it for the edge to be a wall
 BEHIND_REACH = (0.35, 1.2)  # m: how far behind a wardrobe's front the wall it stands against is
 PARTITION_MAX = 0.32  # m: a cell this thin between two walls is the inside of a partition
@@ -154,8 +155,10 @@ def wall_edges(xyz: np.ndarray, xs: np.ndarray, ys: np.ndarray, ceiling: np.ndar
                 walls[i, j] = continues[i, j] and reaches[a:b].mean() >= TOP_SUPPORT
                 if reaches_high is not None:
                     reaches_room[i, j] = walls[i, j] and reaches_high[a:b].mean() >= TOP_SUPPORT
-        for i in range(len(lines)):
-            _continued(walls[i], continues[i])
+        walled = walls.copy()
+        for i, c in enumerate(lines):
+            near = (np.abs(lines - c) < SAME_FACE) & (np.arange(len(lines)) != i)
+            _continued(walls[i], continues[i] & ~walled[near].any(0))
         if high is not None:
             for i, c in enumerate(lines):
                 behind = (np.abs(lines - c) > BEHIND_REACH[0]) & (np.abs(lines - c) < BEHIND_REACH[1])
@@ -177,7 +180,10 @@ def _continued(edges: np.ndarray, continues: np.ndarray) -> None:
     is covered too, but has nothing near the ceiling (measured on the development
     scenes: walls +0.022 and +0.014 on two sets, the other two unchanged or −0.002; with
     no top asked, −0.012 and −0.016 on the clean sets: a cabinet's front continued the
-    wall it stands in line with)."""
+    wall it stands in line with). The caller leaves out the edges where a line within
+    SAME_FACE is wall already: there the continued edge only fences off a strip of that
+    wall's own face (the real Aria walk's room lost a 13 cm strip so, and with it its
+    ceiling's reading: 4.8 m for 6.4 m; the development scenes: walls +0.005 on one set)."""
     j = 0
     while j < len(continues):
         k = j

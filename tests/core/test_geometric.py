@@ -257,7 +257,7 @@ def test_a_partitions_stretch_seen_sparsely_near_the_ceiling_continues_its_wall_
     From y = 2 to 4 the scan saw the face below but only a tenth of its top: a wall still,
     continuing the first stretch. A cabinet's front on the line (covered to 0.9 m, nothing
     near the ceiling) does not continue it, nor is a sparsely topped stretch a wall where
-    no wall on its line runs into it."""
+    no wall on its line runs into it, or where a line beside it is the wall there."""
     from model_runtime.geometric.rooms import wall_edges
     rng = np.random.default_rng(7)
 
@@ -274,6 +274,11 @@ def test_a_partitions_stretch_seen_sparsely_near_the_ceiling_continues_its_wall_
         assert wall_edges(xyz, xs, ys, np.full(len(xyz), 2.5)).wall_x[1].tolist() == walled
     alone = np.concatenate([face(2, 4, top_every=10), face(0, 4) - [3.0, 0.0, 0.0]])  # and a wall at x = 0
     assert wall_edges(alone, xs, ys, np.full(len(alone), 2.5)).wall_x[1].tolist() == [False, False]
+    # Where a line 6 cm off is wall along the stretch (the wall's face, read twice), the
+    # stretch is not continued: it would fence off a strip of that face.
+    twice = np.concatenate([face(0, 2), face(2, 4, top_every=10), face(2, 4) + [0.06, 0.0, 0.0]])
+    xs_twice = np.array([0.0, 3.0, 3.06, 6.0])
+    assert wall_edges(twice, xs_twice, ys, np.full(len(twice), 2.5)).wall_x[1].tolist() == [True, False]
 
 
 def test_a_cells_floor_seen_encloses_it_beside_a_cut_corner():
