@@ -178,12 +178,13 @@ def _continued(edges: np.ndarray, continues: np.ndarray) -> None:
     their length. A partition's top the scan saw sparsely along part of it would leave
     gaps the rooms on both sides flood through as one; furniture standing on the line
     is covered too, but has nothing near the ceiling (measured on the development
-    scenes: walls +0.022 and +0.014 on two sets, the other two unchanged or −0.002; with
-    no top asked, −0.012 and −0.016 on the clean sets: a cabinet's front continued the
-    wall it stands in line with). The caller leaves out the edges where a line within
-    SAME_FACE is wall already: there the continued edge only fences off a strip of that
-    wall's own face (the real Aria walk's room lost a 13 cm strip so, and with it its
-    ceiling's reading: 4.8 m for 6.4 m; the development scenes: walls +0.005 on one set)."""
+    scenes, with SAME_FACE below: walls +0.025, +0.017 and +0.004 on three sets, the
+    fourth unchanged; with no top asked, −0.012 and −0.016 on the clean sets: a cabinet's
+    front continued the wall it stands in line with). The caller leaves out the edges
+    where a line within SAME_FACE is wall already: there the continued edge only fences
+    off a strip of that wall's own face (the real Aria walk's room lost a 13 cm strip so,
+    and with it its ceiling's reading: 4.8 m for 6.4 m; on the development scenes, walls
+    +0.005 on one set)."""
     j = 0
     while j < len(continues):
         k = j
