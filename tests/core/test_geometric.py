@@ -806,6 +806,21 @@ def _windows_found(tmp_path, seed: int, hard: bool = False) -> callable:
     return found
 
 
+def _window_distance(tmp_path, seed: int, width: float) -> float:
+    """The entity distance from generated scene `seed`'s one window `width` wide (to 1 cm)
+    to the nearest window the geometric method finds, read from the dataset's file as
+    `predict` reads it."""
+    from model_runtime.metrics.distance import pairwise_distances, scene_corners
+    from model_runtime.pointcloud import write_semidense_csv
+    from model_runtime.predict import predict_scan
+    synth = generate_scene(seed)
+    path = write_semidense_csv(tmp_path / f"{seed}.csv.gz", synth.xyz, synth.inv_dist_std, synth.dist_std)
+    scene, _ = predict_scan(path, method="geometric")
+    window = [i for i, w in enumerate(synth.scene.windows) if abs(w.width - width) < 0.01]
+    assert len(window) == 1
+    return float(pairwise_distances(scene_corners(scene)["window"], scene_corners(synth.scene)["window"])[:, window[0]].min())
+
+
 def test_a_windows_side_fitted_far_outside_its_hole_goes_back_onto_the_holes(tmp_path, monkeypatch):
     # A development scene (hard): beside one of its windows the scan missed the face at the
     # window's height, so the window's empty run reaches on past its jamb; the face image
@@ -822,15 +837,7 @@ def test_of_two_overlapping_fits_equally_sure_the_larger_stands(tmp_path):
     # A development scene: a 2 m window whose face image is two runs of columns (two parts,
     # each fitted as sure as the whole): the whole stands, to 6 cm; taking the first part
     # fitted, the parts stood, 1.3 m from it.
-    from model_runtime.metrics.distance import pairwise_distances, scene_corners
-    from model_runtime.pointcloud import write_semidense_csv
-    from model_runtime.predict import predict_scan
-    synth = generate_scene(3_100_017)
-    path = write_semidense_csv(tmp_path / "scan.csv.gz", synth.xyz, synth.inv_dist_std, synth.dist_std)
-    scene, _ = predict_scan(path, method="geometric")
-    whole = [i for i, w in enumerate(synth.scene.windows) if abs(w.width - 1.98) < 0.01]
-    distances = pairwise_distances(scene_corners(scene)["window"], scene_corners(synth.scene)["window"])
-    assert len(whole) == 1 and distances[:, whole[0]].min() <= 0.06
+    assert _window_distance(tmp_path, 3_100_017, 1.98) <= 0.06
 
 
 def test_a_windows_rows_are_not_lost_to_rounding_its_height_over_the_cell(tmp_path):
@@ -838,15 +845,7 @@ def test_a_windows_rows_are_not_lost_to_rounding_its_height_over_the_cell(tmp_pa
     # 26.99999 when taken as a height and divided by the cell again, so its top row was
     # dropped, its sparsely seen jamb column trimmed and the 0.66 m window read 0.27 m wide:
     # too narrow to stand.
-    from model_runtime.metrics.distance import pairwise_distances, scene_corners
-    from model_runtime.pointcloud import write_semidense_csv
-    from model_runtime.predict import predict_scan
-    synth = generate_scene(3_300_000)
-    path = write_semidense_csv(tmp_path / "scan.csv.gz", synth.xyz, synth.inv_dist_std, synth.dist_std)
-    scene, _ = predict_scan(path, method="geometric")
-    window = [i for i, w in enumerate(synth.scene.windows) if abs(w.width - 0.661) < 0.001]
-    distances = pairwise_distances(scene_corners(scene)["window"], scene_corners(synth.scene)["window"])
-    assert len(window) == 1 and distances[:, window[0]].min() <= 0.05
+    assert _window_distance(tmp_path, 3_300_000, 0.661) <= 0.05
 
 
 def test_a_low_window_its_reveal_outlines_stands_at_its_outlines_height(tmp_path, monkeypatch):
