@@ -39,7 +39,9 @@ TOP_Z = (0.4, 0.06)  # m below the local ceiling: where a wall's points reach an
 TOP_SUPPORT = 0.15  # share of a cell edge with points just under the ceiling for it to be a wall
 CONTINUED_TOP = 0.08  # …or this much, where it continues a wall along its line (`_continued`)
 SAME_FACE = 0.1  # m: a line this near a wall's line, and parallel, reads the same face (`_continued`)
-WALL_COVERAGE = 0.5  # share of a cell edge with points along it for the edge to be a wall
+WALL_COVERAGE = 0.45  # share of a cell edge with points along it for the edge to be a wall (measured on the
+# development scenes against 0.5: walls +0.004/0/+0.015/+0.013, mean F1 +0.003; the same sign with 1 cm more
+# noise and with 70 % or 85 % of the points; 0.4 and 0.35 no better, 0.3 worse)
 BEHIND_REACH = (0.35, 1.2)  # m: how far behind a wardrobe's front the wall it stands against is
 PARTITION_MAX = 0.32  # m: a cell this thin between two walls is the inside of a partition
 GAP_FILL = 1.0  # m: an open stretch of a line this short between two walls is filled

@@ -931,3 +931,16 @@ def test_a_long_wall_left_open_is_a_stub_only_where_the_points_barely_cover_it()
     barely = Wall(21, (4.0, 0.0, 0.0), (5.5, -1.0, 0.0), 2.5, extra={"confidence": "0.12"})
     kept = {w.id for w in _without_stubs(Scene(walls=room + [seen, barely])).walls}
     assert kept == {0, 1, 2, 3, 20}
+
+
+def test_a_wall_seen_along_just_under_half_of_a_cell_edge_is_still_a_wall():
+    """The line x = 3 from y = 0 to 2 is one cell edge. A wall seen from floor to ceiling
+    along 47 % of it (the rest behind something the scan did not see past) is a wall; one
+    seen along 38 % of it is not (furniture, or a wall's end)."""
+    from model_runtime.geometric.rooms import wall_edges
+    rng = np.random.default_rng(8)
+    xs, ys = np.array([0.0, 3.0, 6.0]), np.array([0.0, 2.0])
+    for seen, walled in ((0.94, True), (0.76, False)):
+        y, z = rng.uniform(0.0, seen, 6000), rng.uniform(0.0, 2.5, 6000)
+        xyz = np.c_[np.full(len(y), 3.0), y, z]
+        assert wall_edges(xyz, xs, ys, np.full(len(xyz), 2.5)).wall_x[1].tolist() == [walled]
