@@ -21,7 +21,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from ..language import Wall
-from ..refine.fitting import histogram_peaks
+from ..refine.fitting import histogram_peaks, true_runs
 
 CEILING_CELL = 0.5  # m: the ceiling-height map's cells
 LOW_CELL = 0.5  # m: a cell whose ceiling reads this much under its neighbours' has furniture's top for it
@@ -187,14 +187,9 @@ def _continued(edges: np.ndarray, continues: np.ndarray) -> None:
     off a strip of that wall's own face (the real Aria walk's room lost a 13 cm strip so,
     and with it its ceiling's reading: 4.8 m for 6.4 m; on the development scenes, walls
     +0.005 on one set)."""
-    j = 0
-    while j < len(continues):
-        k = j
-        while k < len(continues) and continues[k]:
-            k += 1
-        if edges[j:k].any():
-            edges[j:k] = True
-        j = k + 1
+    for k0, k1 in true_runs(continues):
+        if edges[k0:k1].any():
+            edges[k0:k1] = True
 
 
 def _crossed(across: np.ndarray, lines: np.ndarray, i: int) -> np.ndarray:

@@ -60,6 +60,12 @@ def histogram_peaks(values: np.ndarray, lo: float, hi: float, bin_size: float, m
     return sorted(peaks, key=lambda p: -p[1])
 
 
+def true_runs(mask: np.ndarray) -> list[tuple[int, int]]:
+    """[start, stop) of each run of True."""
+    edges = np.diff(np.r_[0, mask.astype(int), 0])
+    return list(zip(np.flatnonzero(edges == 1), np.flatnonzero(edges == -1)))
+
+
 def line_crossing(p: np.ndarray, u: np.ndarray, q: np.ndarray, v: np.ndarray) -> np.ndarray | None:
     """Where line p + t·u meets line q + r·v; None for (nearly) parallel lines."""
     det = u[0] * (-v[1]) - u[1] * (-v[0])

@@ -25,6 +25,7 @@ import numpy as np
 
 from .. import geometry
 from ..language import Wall
+from .fitting import true_runs
 from .grid import PointGrid
 from .openings import FACE_BAND, REVEAL_EDGE, behind_face
 
@@ -117,7 +118,7 @@ def image_holes(face: Face, wall: Wall) -> list[tuple[str, Box]]:
     door_rows = max(1, int(DOOR_MIN_TOP / cell))
     door_cols = ~occupied[:, 1:door_rows].any(1)  # empty from just above the floor to DOOR_MIN_TOP
     slack = NARROW_SLACK * cell if density * cell ** 2 >= SLACK_MIN_POINTS else 0.0
-    for k0, k1 in _runs(door_cols):
+    for k0, k1 in true_runs(door_cols):
         width = (k1 - k0) * cell
         if width < WINDOW_WIDTH[0] <= width + slack:  # a narrow light from the floor, its edge cells on the face
             width = WINDOW_WIDTH[0]
@@ -150,7 +151,7 @@ def image_holes(face: Face, wall: Wall) -> list[tuple[str, Box]]:
         span = _longest_gap(occupied[k], hidden[k])
         if span and (span[1] - span[0]) * cell >= WINDOW_MIN_HEIGHT and span[0] * cell >= 0.2:
             window_cols[k], spans[k] = True, span
-    for k0, k1 in _runs(window_cols):
+    for k0, k1 in true_runs(window_cols):
         width = (k1 - k0) * cell
         if not WINDOW_WIDTH[0] <= width + slack and width <= WINDOW_WIDTH[1]:
             continue
@@ -252,7 +253,7 @@ def reveal_windows(face: Face, wall: Wall, partition_spans: list[tuple[float, fl
     filled[np.clip((s[behind] / REVEAL_BIN).astype(int), 0, n - 1)] = True
     on = np.abs(d) < FACE_BAND
     found = []
-    for k0, k1 in _runs(_closed(filled, 2)):
+    for k0, k1 in true_runs(_closed(filled, 2)):
         mine = behind & (s >= k0 * REVEAL_BIN) & (s < k1 * REVEAL_BIN)
         if np.count_nonzero(mine) < REVEAL_MIN:
             continue
@@ -397,12 +398,6 @@ def _image(s, z, nu, nz, cell) -> np.ndarray:
     keep = (iu >= 0) & (iu < nu) & (iz >= 0) & (iz < nz)
     image[iu[keep], iz[keep]] = True
     return image
-
-
-def _runs(mask: np.ndarray) -> list[tuple[int, int]]:
-    """[start, stop) of each run of True."""
-    edges = np.diff(np.r_[0, mask.astype(int), 0])
-    return list(zip(np.flatnonzero(edges == 1), np.flatnonzero(edges == -1)))
 
 
 def _longest_gap(column: np.ndarray, hidden: np.ndarray) -> tuple[int, int] | None:
