@@ -16,7 +16,8 @@ openings from the points alone.
                 its floor and reach its ceiling, read over the whole room
       ──openings──▶ holes in each wall's faces: doors (from the floor) and windows,
                 a door through a partition as one door of both walls, fitted by refine's
-                hole finding
+                hole finding; then a room's walls the points barely cover, holding
+                none, go (never seen: their rooms are left open), as do stubs
 
 It is exact where the points are, and knows nothing the points do not show: walls
 of two directions, and a third only as a cut corner; a wall seen from neither side
@@ -40,7 +41,7 @@ from ..refine.grid import thinned, within_extent
 from ..refine.walls import floor_and_ceiling_peaks
 from .corners import cut_corners
 from .directions import from_oblique, to_oblique, wall_normals
-from .openings import find_openings
+from .openings import faces_behind, find_openings
 from .partitions import separate_shared_lines
 from .rooms import FLOOR_Z, ceiling_map, face_lines, free_walls, room_cells, room_loops, wall_edges, walls_of_rooms
 
@@ -54,6 +55,8 @@ STRUCTURE_POINTS = 80_000  # a denser scan is thinned to this many (a fixed draw
 STUB_LENGTH = 1.2  # m: a wall shorter than this left with an open end is a stub (`_without_stubs`), as is one
 # the points cover less than FREE_WALL_CONFIDENCE
 END_TOUCH = 0.02  # m: two walls' ends this close meet
+UNSEEN_WALL = 0.1  # a room's wall the points cover less than this much of was never seen (`_unseen_walls`)…
+UNSEEN_SHARE = 0.2  # …if that is also less than this share of the median wall's cover
 MEASURED_BAND = 0.14  # m: how far from a measured face line the refinement looks for its surface
 
 
@@ -112,7 +115,33 @@ def reconstruct(xyz: np.ndarray) -> tuple[Scene, GeometricReport]:
             report.notes.append("no walls found in the points")
             return Scene(), report
     scene = find_openings(scene, full)
-    return (_without_stubs(scene) if loops else scene), report
+    if loops:
+        unseen = _unseen_walls(scene)
+        scene = _without_stubs(replace(scene, walls=[w for w in scene.walls if w.id not in unseen]))
+    return scene, report
+
+
+def _unseen_walls(scene: Scene) -> set[int]:
+    """The ids of the walls of rooms that the scan never saw: the points cover less than
+    UNSEEN_WALL of each — and less than UNSEEN_SHARE of the median wall's cover, for a
+    sparse scan covers all its walls thinly — and it holds no door or window and is no
+    face of a partition whose other face is seen (a wall parallel behind it). The free
+    space that closed a room's loop there was a stretch the scan never saw, which
+    furniture or a doorway let the room's free space run into, and the wall is a guess.
+    Their rooms are left open: a user is shown the walls the scan saw, not a room closed
+    by a guess. (Measured on the development scenes: with them and the stubs they left
+    open, 46 walls went, 1 of them a wall of the scan's; walls' F1 +0.004 to +0.013 on
+    each set, +0.008 to +0.012 with 1 cm more noise or 70 % or 85 % of the points; doors
+    and windows unchanged. A partition's barely scanned face kept, the real lidar scan
+    keeps the partitions between its rooms; with the median's share, the Aria walk keeps
+    its room, whose walls the points all cover under 0.2.)"""
+    held = {i for o in scene.doors + scene.windows for i in o.wall_ids}
+    cover = {w.id: confidence(w) for w in scene.walls if confidence(w) is not None}
+    if not cover:
+        return set()
+    below = min(UNSEEN_WALL, UNSEEN_SHARE * float(np.median(list(cover.values()))))
+    return {w.id for w in scene.walls if w.id in cover and cover[w.id] < below and w.id not in held
+            and not faces_behind(w, scene.walls)}
 
 
 def _without_stubs(scene: Scene) -> Scene:

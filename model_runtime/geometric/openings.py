@@ -60,7 +60,7 @@ def find_openings(scene: Scene, xyz: np.ndarray) -> Scene:
     for wall in scene.walls:
         face = face_points(grid, wall)
         density[wall.id] = face_density(face, wall)
-        behind = behind_spans[wall.id] = _faces_behind(wall, scene.walls)
+        behind = behind_spans[wall.id] = faces_behind(wall, scene.walls)
         # Where the image and a reveal find one window, the better fit stands. A reveal is
         # read only where no partition's other face lies behind the wall.
         revealed = reveal_windows(face, wall, [(s0, s1) for _, s0, s1 in behind])
@@ -178,7 +178,7 @@ def _as_sized(o, wall: Wall, behind: Wall | None):
     return None
 
 
-def _faces_behind(wall: Wall, walls: list[Wall]) -> list[tuple[float, float, float]]:
+def faces_behind(wall: Wall, walls: list[Wall]) -> list[tuple[float, float, float]]:
     """(offset, s0, s1) of the other faces of the partition this wall is a face of:
     parallel walls within PARTITION_DEPTH behind it (offset negative: behind the face),
     overlapping it from s0 to s1 along it. In plain floats (`geometry.plain_direction`,

@@ -933,6 +933,26 @@ def test_a_long_wall_left_open_is_a_stub_only_where_the_points_barely_cover_it()
     assert kept == {0, 1, 2, 3, 20}
 
 
+def test_a_wall_of_a_closed_room_the_points_barely_cover_is_unseen_unless_something_says_it_is_there():
+    from model_runtime.geometric import UNSEEN_WALL, _unseen_walls
+    from model_runtime.language import Window
+
+    def covered(wall, value):
+        return replace(wall, extra={"confidence": f"{value:.2f}"})
+
+    corners = [(0, 0), (4, 0), (4, 3), (0, 3)]
+    room = [covered(Wall(i, (*corners[i], 0.0), (*corners[(i + 1) % 4], 0.0), 2.5), 0.55) for i in range(4)]
+    room[2] = covered(room[2], UNSEEN_WALL - 0.02)  # (4, 3) → (0, 3): closes the loop, barely seen
+    assert _unseen_walls(Scene(walls=room)) == {2}
+    window = Window(2000, wall0_id=2, wall1_id=-1, position=(2.0, 3.0, 1.2), width=0.8, height=1.0)
+    assert _unseen_walls(Scene(walls=room, windows=[window])) == set()  # its window is seen: so is it
+    other_face = covered(Wall(4, (0.0, 3.15, 0.0), (4.0, 3.15, 0.0), 2.5), 0.6)  # behind it: a partition seen from beyond
+    assert _unseen_walls(Scene(walls=room + [other_face])) == set()
+    assert _unseen_walls(Scene(walls=[covered(w, 0.15) if w.id != 2 else w for w in room])) == set()  # a sparse scan
+    assert _unseen_walls(Scene(walls=[room[0], room[1], covered(room[2], UNSEEN_WALL + 0.02), room[3]])) == set()
+    assert _unseen_walls(Scene(walls=[room[0], room[1], replace(room[2], extra={}), room[3]])) == set()  # not refined
+
+
 def test_a_wall_seen_along_just_under_half_of_a_cell_edge_is_still_a_wall():
     """The line x = 3 from y = 0 to 2 is one cell edge. A wall seen from floor to ceiling
     along 47 % of it (the rest behind something the scan did not see past) is a wall; one
