@@ -136,11 +136,11 @@ def _unseen_walls(scene: Scene) -> set[int]:
     keeps the partitions between its rooms; with the median's share, the Aria walk keeps
     its room, whose walls the points all cover under 0.2.)"""
     held = {i for o in scene.doors + scene.windows for i in o.wall_ids}
-    cover = {w.id: confidence(w) for w in scene.walls if confidence(w) is not None}
+    cover = {w.id: c for w in scene.walls if (c := confidence(w)) is not None}  # unrefined walls are not judged
     if not cover:
         return set()
     below = min(UNSEEN_WALL, UNSEEN_SHARE * float(np.median(list(cover.values()))))
-    return {w.id for w in scene.walls if w.id in cover and cover[w.id] < below and w.id not in held
+    return {w.id for w in scene.walls if cover.get(w.id, 1.0) < below and w.id not in held
             and not faces_behind(w, scene.walls)}
 
 
