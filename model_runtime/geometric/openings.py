@@ -34,9 +34,9 @@ from .. import geometry
 from ..language import DOOR_ID_BASE, WINDOW_ID_BASE, Door, Scene, Wall, Window
 from ..refine import with_confidence
 from ..refine.grid import PointGrid
-from ..refine.holes import (OPEN_SHARE, WINDOW_MIN_HEIGHT, WINDOW_WIDTH, box_shape, densities, face_density, face_points,
-                            floor_hole_kind, image_holes, reveal_sides, reveal_windows)
-from ..refine.openings import FACE_BAND, HOLE_JAMB_REACH, REVEAL_DEPTH, SEARCH, fit_opening
+from ..refine.holes import (OPEN_SHARE, REVEAL_MIN, WINDOW_MIN_HEIGHT, WINDOW_WIDTH, box_shape, densities, face_density,
+                            face_points, floor_hole_kind, image_holes, reveal_sides, reveal_windows)
+from ..refine.openings import FACE_BAND, HOLE_JAMB_REACH, REVEAL_DEPTH, REVEAL_EDGE, SEARCH, behind_face, fit_opening
 
 PARTITION_DEPTH = 0.4  # m: a parallel wall this close behind a face is the partition's other face
 BELOW_CEILING = 0.1  # m: a window reaching the floor stops at least this far below the ceiling
@@ -48,6 +48,9 @@ PARTLY_PARTITION_WINDOW = 0.6  # …and one beside it, in a wall that is a parti
 SIDE_GROWTH = 0.35  # m: a window's side fitted farther outside its hole's goes back onto the hole's
 SURE_STEP = 0.1  # fits whose confidences round alike are equally sure (measured: dev windows +0.001 to +0.015, doors +0.005)
 MIN_FACE_DENSITY = 10.0  # points per m²: a face seen more sparsely tells nothing of its holes
+JAMB_BELOW = 0.05  # m: a window's jamb reaching this much below its fitted bottom moves the bottom down to it
+JAMB_QUANTILE = 0.01  # how low a jamb reaches: its points' quantile, clear of a stray one
+MIN_SILL = 0.2  # m above the floor: a jamb reaching lower is a floor window's, which the fit reads as a door's
 
 
 def find_openings(scene: Scene, xyz: np.ndarray) -> Scene:
@@ -57,8 +60,9 @@ def find_openings(scene: Scene, xyz: np.ndarray) -> Scene:
     density = {}  # points per m² on each wall's face
     outlined = {}  # the window candidates their reveal outlines (`_outlines`): id → the sides it shows
     behind_spans = {}  # each wall's partition faces behind it: (offset, where along it they begin, end)
+    faces = {}
     for wall in scene.walls:
-        face = face_points(grid, wall)
+        face = faces[wall.id] = face_points(grid, wall)
         density[wall.id] = face_density(face, wall)
         behind = behind_spans[wall.id] = faces_behind(wall, scene.walls)
         # Where the image and a reveal find one window, the better fit stands. A reveal is
@@ -89,6 +93,8 @@ def find_openings(scene: Scene, xyz: np.ndarray) -> Scene:
                                                height=attached.height), edges_found=4)
         elif isinstance(attached, Window):
             fit = replace(fit, opening=_sides_near_the_hole(fit.opening, attached, wall))
+            if not behind_spans[wall.id]:  # behind a partition's face lies the other room, no reveal
+                fit = replace(fit, opening=_down_to_its_jambs(fit.opening, faces[wall.id], wall))
         sized = _as_sized(fit.opening, wall, behind)
         sure = 0.25 * fit.edges_found * fit.emptiness
         if fit.edges_found < 3 or sized is None:
@@ -152,6 +158,32 @@ def _sides_near_the_hole(fitted: Window, hole: Window, wall: Wall) -> Window:
         return fitted
     x, y = np.array(wall.a[:2]) + geometry.wall_vector(wall)[0] * (left + right) / 2
     return replace(fitted, position=(float(x), float(y), fitted.position[2]), width=float(right - left))
+
+
+def _down_to_its_jambs(fitted: Window, face, wall: Wall) -> Window:
+    """The fitted window with its bottom lowered to where a jamb's reveal reaches, where
+    that is more than JAMB_BELOW lower: furniture in front of a window hides its lower
+    part on the face, which the fit then reads as wall, but not the reveal through the
+    wall beside it, seen from further along the room (measured on the development
+    scenes: windows +0.007, +0.006 and +0.003 on three sets of four, the fourth
+    unchanged; each of the 14 windows it moved came nearer its true sill. Asking both
+    jambs to reach as low moved fewer and gained less; raising the head to the jambs'
+    top changed nothing; widening a window to its sill's or head's reveal lost up to
+    0.037: a neighbour's reveal ran on past a narrow pier)."""
+    s, z, d, _ = face
+    at, _ = geometry.offset_on_wall(fitted.position, wall)
+    bottom, top = fitted.position[2] - fitted.height / 2, fitted.position[2] + fitted.height / 2
+    base = geometry.wall_base(wall)
+    behind = behind_face(d) & (z > base + 0.1) & (z < top)
+    lowest = []
+    for side in (at - fitted.width / 2, at + fitted.width / 2):
+        jamb = z[behind & (np.abs(s - side) < REVEAL_EDGE)]
+        if len(jamb) >= REVEAL_MIN // 2:
+            lowest.append(float(np.quantile(jamb, JAMB_QUANTILE)))
+    if not lowest or not base + MIN_SILL < min(lowest) < bottom - JAMB_BELOW:
+        return fitted
+    bottom = min(lowest)
+    return replace(fitted, position=(fitted.position[0], fitted.position[1], (bottom + top) / 2), height=top - bottom)
 
 
 def _as_sized(o, wall: Wall, behind: Wall | None):

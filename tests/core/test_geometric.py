@@ -693,6 +693,23 @@ def test_a_window_above_a_cabinet_is_found_to_its_full_width():
     assert s0 == pytest.approx(1.0, abs=0.1) and s1 == pytest.approx(2.6, abs=0.1)
 
 
+def test_a_windows_bottom_is_where_a_jamb_reaches_when_something_against_the_wall_hides_its_lower_part(monkeypatch):
+    import model_runtime.geometric.openings as openings
+    rng = np.random.default_rng(3)
+    xyz = _two_rooms(rng)  # the window: x 1.4…2.6, z 0.9…1.9 in the south wall (y = 0), its reveal behind
+    # A headboard 2 cm in front of the wall covers the window's lower part (the face reads
+    # wall up to 1.3 m there); of the reveal behind it, only the left jamb shows below 1.3 m.
+    hidden = (xyz[:, 1] < -0.005) & (xyz[:, 0] > 1.5) & (xyz[:, 0] < 2.7) & (xyz[:, 2] < 1.3)
+    xyz = np.r_[xyz[~hidden], _face(rng, (1.2, 0.02), (2.8, 0.02), 0.0, 1.3)]
+
+    def bottoms():
+        return [round(w.position[2] - w.height / 2, 2) for w in reconstruct(xyz)[0].windows]
+
+    assert bottoms() == [pytest.approx(0.9, abs=0.02)]
+    monkeypatch.setattr(openings, "JAMB_BELOW", 10.0)  # the jambs not read: the fit's bottom, on the headboard's top
+    assert bottoms() == [pytest.approx(1.3, abs=0.03)]
+
+
 def test_a_narrow_window_on_a_coarse_image_is_found():
     from model_runtime.refine.grid import PointGrid
     from model_runtime.refine.holes import face_points, image_holes
