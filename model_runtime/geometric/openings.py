@@ -34,7 +34,7 @@ from .. import geometry
 from ..language import DOOR_ID_BASE, WINDOW_ID_BASE, Door, Scene, Wall, Window
 from ..refine import with_confidence
 from ..refine.grid import PointGrid
-from ..refine.holes import (OPEN_SHARE, REVEAL_MIN, WINDOW_MIN_HEIGHT, WINDOW_WIDTH, box_shape, densities, face_density,
+from ..refine.holes import (DOOR_MIN_TOP, DOOR_TALLEST, OPEN_SHARE, REVEAL_MIN, WINDOW_MIN_HEIGHT, WINDOW_WIDTH, box_shape, densities, face_density,
                             face_points, floor_hole_kind, image_holes, reveal_sides, reveal_windows)
 from ..refine.openings import FACE_BAND, HOLE_JAMB_REACH, REVEAL_DEPTH, REVEAL_EDGE, SEARCH, behind_face, fit_opening
 
@@ -95,6 +95,8 @@ def find_openings(scene: Scene, xyz: np.ndarray) -> Scene:
             fit = replace(fit, opening=_sides_near_the_hole(fit.opening, attached, wall))
             if not behind_spans[wall.id]:  # behind a partition's face lies the other room, no reveal
                 fit = replace(fit, opening=_down_to_its_jambs(fit.opening, faces[wall.id], wall))
+        elif behind is None and not behind_spans[wall.id]:  # a door in an outside wall
+            fit = replace(fit, opening=_head_at_its_jambs(fit.opening, faces[wall.id], wall))
         sized = _as_sized(fit.opening, wall, behind)
         sure = 0.25 * fit.edges_found * fit.emptiness
         if fit.edges_found < 3 or sized is None:
@@ -160,6 +162,20 @@ def _sides_near_the_hole(fitted: Window, hole: Window, wall: Wall) -> Window:
     return replace(fitted, position=(float(x), float(y), fitted.position[2]), width=float(right - left))
 
 
+def _jambs(fitted, face, wall: Wall) -> list[np.ndarray]:
+    """The heights of the reveal's points along each side of a fitted opening (left, right;
+    behind the face, within REVEAL_EDGE of the side), for the sides with a few of them."""
+    s, z, d, _ = face
+    at, _ = geometry.offset_on_wall(fitted.position, wall)
+    behind = behind_face(d) & (z > geometry.wall_base(wall) + 0.1)
+    sides = [z[behind & (np.abs(s - side) < REVEAL_EDGE)] for side in (at - fitted.width / 2, at + fitted.width / 2)]
+    return [jamb for jamb in sides if len(jamb) >= REVEAL_MIN // 2]
+
+
+def _with_levels(fitted, bottom: float, top: float):
+    return replace(fitted, position=(fitted.position[0], fitted.position[1], (bottom + top) / 2), height=top - bottom)
+
+
 def _down_to_its_jambs(fitted: Window, face, wall: Wall) -> Window:
     """The fitted window with its bottom lowered to where a jamb's reveal reaches, where
     that is more than JAMB_BELOW lower: furniture in front of a window hides its lower
@@ -170,20 +186,31 @@ def _down_to_its_jambs(fitted: Window, face, wall: Wall) -> Window:
     jambs to reach as low moved fewer and gained less; raising the head to the jambs'
     top changed nothing; widening a window to its sill's or head's reveal lost up to
     0.037: a neighbour's reveal ran on past a narrow pier)."""
-    s, z, d, _ = face
-    at, _ = geometry.offset_on_wall(fitted.position, wall)
+    bottom, top = fitted.position[2] - fitted.height / 2, fitted.position[2] + fitted.height / 2
+    lowest = [float(np.quantile(jamb[jamb < top], JAMB_QUANTILE)) for jamb in _jambs(fitted, face, wall)
+              if np.any(jamb < top)]
+    if not lowest or not geometry.wall_base(wall) + MIN_SILL < min(lowest) < bottom - JAMB_BELOW:
+        return fitted
+    return _with_levels(fitted, min(lowest), top)
+
+
+def _head_at_its_jambs(fitted: Door, face, wall: Wall) -> Door:
+    """The fitted hole from the floor with its top lowered to where its jambs end, where
+    it was fitted taller than a door and both jambs end at a door's height: a patch of
+    face the scan missed over a door reads the hole up to the ceiling, a window reaching
+    the floor, but the door's reveal stops at its head (measured on the development
+    scenes: doors +0.014 and +0.006 on two sets of four, the others unchanged — two
+    doors found that were floor windows or nothing; through a partition, where the
+    reveal is read between its faces, it lost 0.002 on two sets)."""
     bottom, top = fitted.position[2] - fitted.height / 2, fitted.position[2] + fitted.height / 2
     base = geometry.wall_base(wall)
-    behind = behind_face(d) & (z > base + 0.1) & (z < top)
-    lowest = []
-    for side in (at - fitted.width / 2, at + fitted.width / 2):
-        jamb = z[behind & (np.abs(s - side) < REVEAL_EDGE)]
-        if len(jamb) >= REVEAL_MIN // 2:
-            lowest.append(float(np.quantile(jamb, JAMB_QUANTILE)))
-    if not lowest or not base + MIN_SILL < min(lowest) < bottom - JAMB_BELOW:
+    jambs = [jamb[jamb < top] for jamb in _jambs(fitted, face, wall)]
+    if top <= base + DOOR_TALLEST or len(jambs) < 2 or not all(len(jamb) for jamb in jambs):
         return fitted
-    bottom = min(lowest)
-    return replace(fitted, position=(fitted.position[0], fitted.position[1], (bottom + top) / 2), height=top - bottom)
+    head = max(float(np.max(jamb)) for jamb in jambs)
+    if not base + DOOR_MIN_TOP <= head <= min(base + DOOR_TALLEST, top - JAMB_BELOW):
+        return fitted
+    return _with_levels(fitted, bottom, head)
 
 
 def _as_sized(o, wall: Wall, behind: Wall | None):

@@ -710,6 +710,28 @@ def test_a_windows_bottom_is_where_a_jamb_reaches_when_something_against_the_wal
     assert bottoms() == [pytest.approx(1.3, abs=0.03)]
 
 
+def test_a_doors_head_is_where_its_jambs_end_when_the_face_above_it_was_missed(monkeypatch):
+    import model_runtime.geometric.openings as openings
+    rng = np.random.default_rng(5)
+    # A 4 × 3 m room, ceiling 2.6 m, with a 0.9 × 2.05 m door in its south wall (y = 0);
+    # the scan missed the face above the door up to 2.4 m, and saw no head through the
+    # wall, only the jambs up to 2.05 m.
+    corners = ((0, 0), (4, 0), (4, 3), (0, 3))
+    parts = [_face(rng, corners[k], corners[(k + 1) % 4], 0.0, 2.6, holes=[(1.0, 1.9, -1.0, 2.4)] if k == 0 else [])
+             for k in range(4)]
+    gx, gy = (g.ravel() for g in np.meshgrid(np.arange(0.05, 3.95, 0.06), np.arange(0.05, 2.95, 0.06)))
+    parts += [np.c_[gx, gy, np.full(len(gx), z)] for z in (0.0, 2.6)]
+    z, depth = (g.ravel() for g in np.meshgrid(np.arange(0.0, 2.05, 0.02), np.arange(0.0, 0.2, 0.02)))
+    parts += [np.c_[np.full(len(z), x), -depth, z] + rng.normal(0, 0.003, (len(z), 3)) for x in (1.0, 1.9)]
+    xyz = np.concatenate(parts)
+
+    scene, _ = reconstruct(xyz)
+    assert [(round(d.width, 2), round(d.height, 2)) for d in scene.doors] == [(0.9, 2.05)] and not scene.windows
+    monkeypatch.setattr(openings, "_head_at_its_jambs", lambda fitted, face, wall: fitted)
+    scene, _ = reconstruct(xyz)  # the face's hole alone: too tall for a door, a window reaching the floor
+    assert not scene.doors and [(round(w.width, 2), round(w.height, 2)) for w in scene.windows] == [(0.9, 2.4)]
+
+
 def test_a_narrow_window_on_a_coarse_image_is_found():
     from model_runtime.refine.grid import PointGrid
     from model_runtime.refine.holes import face_points, image_holes
