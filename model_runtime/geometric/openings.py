@@ -4,7 +4,10 @@ The holes are the refinement's (`refine.holes`: a face image's empty runs that g
 through the wall). On a partition the other face must be open there too. Each
 candidate is then fitted exactly as the refinement fits a predicted opening
 (`refine.openings.fit_opening`; a hole from the floor as a door is; a window's side
-the fit puts far outside its hole goes back onto the hole's), and kept only if
+the fit puts far outside its hole goes back onto the hole's; in an outside wall, the
+jambs' reveal has the last word on a height the face misleads the fit about: a
+window's bottom goes down to where a jamb reaches, a door's top to where its jambs
+end), and kept only if
 that finds its edges and the fitted rectangle still has an opening's size: a hole from
 the floor through an outside wall that is no door's size is a window reaching the
 floor. A window through a partition must be fitted surely (PARTITION_WINDOW): rooms
@@ -34,8 +37,9 @@ from .. import geometry
 from ..language import DOOR_ID_BASE, WINDOW_ID_BASE, Door, Scene, Wall, Window
 from ..refine import with_confidence
 from ..refine.grid import PointGrid
-from ..refine.holes import (DOOR_MIN_TOP, DOOR_TALLEST, OPEN_SHARE, REVEAL_MIN, WINDOW_MIN_HEIGHT, WINDOW_WIDTH, box_shape, densities, face_density,
-                            face_points, floor_hole_kind, image_holes, reveal_sides, reveal_windows)
+from ..refine.holes import (DOOR_MIN_TOP, DOOR_TALLEST, OPEN_SHARE, REVEAL_MIN, WINDOW_MIN_HEIGHT, WINDOW_WIDTH,
+                            box_shape, densities, face_density, face_points, floor_hole_kind, image_holes, reveal_sides,
+                            reveal_windows)
 from ..refine.openings import FACE_BAND, HOLE_JAMB_REACH, REVEAL_DEPTH, REVEAL_EDGE, SEARCH, behind_face, fit_opening
 
 PARTITION_DEPTH = 0.4  # m: a parallel wall this close behind a face is the partition's other face
@@ -48,7 +52,7 @@ PARTLY_PARTITION_WINDOW = 0.6  # …and one beside it, in a wall that is a parti
 SIDE_GROWTH = 0.35  # m: a window's side fitted farther outside its hole's goes back onto the hole's
 SURE_STEP = 0.1  # fits whose confidences round alike are equally sure (measured: dev windows +0.001 to +0.015, doors +0.005)
 MIN_FACE_DENSITY = 10.0  # points per m²: a face seen more sparsely tells nothing of its holes
-JAMB_BELOW = 0.05  # m: a window's jamb reaching this much below its fitted bottom moves the bottom down to it
+JAMB_BELOW = 0.05  # m: jambs ending this far beyond a fitted edge move it (a window's bottom down, a door's top down)
 JAMB_QUANTILE = 0.01  # how low a jamb reaches: its points' quantile, clear of a stray one
 MIN_SILL = 0.2  # m above the floor: a jamb reaching lower is a floor window's, which the fit reads as a door's
 
@@ -60,7 +64,7 @@ def find_openings(scene: Scene, xyz: np.ndarray) -> Scene:
     density = {}  # points per m² on each wall's face
     outlined = {}  # the window candidates their reveal outlines (`_outlines`): id → the sides it shows
     behind_spans = {}  # each wall's partition faces behind it: (offset, where along it they begin, end)
-    faces = {}
+    faces = {}  # each wall's face points, for the jambs read after the fit
     for wall in scene.walls:
         face = faces[wall.id] = face_points(grid, wall)
         density[wall.id] = face_density(face, wall)
