@@ -38,8 +38,8 @@ from ..language import DOOR_ID_BASE, WINDOW_ID_BASE, Door, Scene, Wall, Window
 from ..refine import with_confidence
 from ..refine.grid import PointGrid
 from ..refine.holes import (DOOR_MIN_TOP, DOOR_TALLEST, OPEN_SHARE, REVEAL_MIN, WINDOW_MIN_HEIGHT, WINDOW_WIDTH,
-                            box_shape, densities, face_density, face_points, floor_hole_kind, image_holes, reveal_sides,
-                            reveal_windows)
+                            box_shape, densities, face_density, face_points, floor_hole_kind, image_holes,
+                            reveal_sides, reveal_windows)
 from ..refine.openings import FACE_BAND, HOLE_JAMB_REACH, REVEAL_DEPTH, REVEAL_EDGE, SEARCH, behind_face, fit_opening
 
 PARTITION_DEPTH = 0.4  # m: a parallel wall this close behind a face is the partition's other face
@@ -54,6 +54,7 @@ SURE_STEP = 0.1  # fits whose confidences round alike are equally sure (measured
 MIN_FACE_DENSITY = 10.0  # points per m²: a face seen more sparsely tells nothing of its holes
 JAMB_BELOW = 0.05  # m: jambs ending this far beyond a fitted edge move it (a window's bottom down, a door's top down)
 JAMB_QUANTILE = 0.01  # how low a jamb reaches: its points' quantile, clear of a stray one
+RAISE_ON = 1
 MIN_SILL = 0.2  # m above the floor: a jamb reaching lower is a floor window's, which the fit reads as a door's
 
 
@@ -199,22 +200,34 @@ def _down_to_its_jambs(fitted: Window, face, wall: Wall) -> Window:
 
 
 def _head_at_its_jambs(fitted: Door, face, wall: Wall) -> Door:
-    """The fitted hole from the floor with its top lowered to where its jambs end, where
-    it was fitted taller than a door and both jambs end at a door's height: a patch of
-    face the scan missed over a door reads the hole up to the ceiling, a window reaching
-    the floor, but the door's reveal stops at its head (measured on the development
-    scenes: doors +0.014 and +0.006 on two sets of four, the others unchanged — two
-    doors found that were floor windows or nothing; through a partition, where the
-    reveal is read between its faces, it lost 0.002 on two sets)."""
+    """The fitted hole from the floor with its top where its jambs end, where it was
+    fitted to no door's height and its jambs end at one (DOOR_MIN_TOP–DOOR_TALLEST).
+    Taller than a door: a patch of face the scan missed over a door reads the hole up to
+    the ceiling, a window reaching the floor, but the door's reveal stops at its head —
+    the top goes down to the higher jamb's end (measured on the development scenes:
+    doors +0.014 and +0.006 on two sets of four, the others unchanged — two doors found
+    that were floor windows or nothing; through a partition, where the reveal is read
+    between its faces, it lost 0.002 on two sets). Lower than a door: something at the
+    face in the doorway's upper part (a leaf, a curtain) ends the face's empty run early,
+    but both jambs run on past it — the top goes up to the lower jamb's end (one door on
+    the development scenes, a hard set's doors +0.041, and as much with the scans
+    perturbed; nothing else moved)."""
     bottom, top = fitted.position[2] - fitted.height / 2, fitted.position[2] + fitted.height / 2
     base = geometry.wall_base(wall)
-    jambs = [jamb[jamb < top] for jamb in _jambs(fitted, face, wall)]
-    if top <= base + DOOR_TALLEST or len(jambs) < 2 or not all(len(jamb) for jamb in jambs):
+    lowest_head, highest_head = base + DOOR_MIN_TOP, base + DOOR_TALLEST
+    if lowest_head <= top <= highest_head:
         return fitted
-    head = max(float(np.max(jamb)) for jamb in jambs)
-    if not base + DOOR_MIN_TOP <= head <= min(base + DOOR_TALLEST, top - JAMB_BELOW):
+    reach = top if top > highest_head else highest_head + JAMB_BELOW  # the jambs' points that can be the door's
+    jambs = [jamb[jamb < reach] for jamb in _jambs(fitted, face, wall)]
+    if len(jambs) < 2 or not all(len(jamb) for jamb in jambs):
         return fitted
-    return _with_levels(fitted, bottom, head)
+    if top > highest_head:
+        head = max(float(np.max(jamb)) for jamb in jambs)
+        moved = head <= top - JAMB_BELOW
+    else:
+        head = min(float(np.max(jamb)) for jamb in jambs)  # both must reach it: a stray point raises neither
+        moved = head >= top + JAMB_BELOW
+    return _with_levels(fitted, bottom, head) if moved and lowest_head <= head <= highest_head else fitted
 
 
 def _as_sized(o, wall: Wall, behind: Wall | None):

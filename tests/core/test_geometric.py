@@ -710,26 +710,46 @@ def test_a_windows_bottom_is_where_a_jamb_reaches_when_something_against_the_wal
     assert bottoms() == [pytest.approx(1.3, abs=0.03)]
 
 
-def test_a_doors_head_is_where_its_jambs_end_when_the_face_above_it_was_missed(monkeypatch):
-    import model_runtime.geometric.openings as openings
-    rng = np.random.default_rng(5)
-    # A 4 × 3 m room, ceiling 2.6 m, with a 0.9 × 2.05 m door in its south wall (y = 0);
-    # the scan missed the face above the door up to 2.4 m, and saw no head through the
-    # wall, only the jambs up to 2.05 m.
+def _room_with_an_outside_door(rng, hole_top: float, jamb_top: float, door=(1.0, 1.9), in_front=None):
+    """A 4 × 3 m room, ceiling 2.6 m, with a door (x0, x1) in its south wall (y = 0): the
+    face open from the floor to `hole_top`, the jambs through the wall seen up to
+    `jamb_top`, no head; `in_front` (x0, x1, z0, z1): something 1 cm before the face."""
     corners = ((0, 0), (4, 0), (4, 3), (0, 3))
-    parts = [_face(rng, corners[k], corners[(k + 1) % 4], 0.0, 2.6, holes=[(1.0, 1.9, -1.0, 2.4)] if k == 0 else [])
+    parts = [_face(rng, corners[k], corners[(k + 1) % 4], 0.0, 2.6, holes=[(door[0], door[1], -1.0, hole_top)] if k == 0 else [])
              for k in range(4)]
     gx, gy = (g.ravel() for g in np.meshgrid(np.arange(0.05, 3.95, 0.06), np.arange(0.05, 2.95, 0.06)))
     parts += [np.c_[gx, gy, np.full(len(gx), z)] for z in (0.0, 2.6)]
-    z, depth = (g.ravel() for g in np.meshgrid(np.arange(0.0, 2.05, 0.02), np.arange(0.0, 0.2, 0.02)))
-    parts += [np.c_[np.full(len(z), x), -depth, z] + rng.normal(0, 0.003, (len(z), 3)) for x in (1.0, 1.9)]
-    xyz = np.concatenate(parts)
+    z, depth = (g.ravel() for g in np.meshgrid(np.arange(0.0, jamb_top, 0.02), np.arange(0.0, 0.2, 0.02)))
+    parts += [np.c_[np.full(len(z), x), -depth, z] + rng.normal(0, 0.003, (len(z), 3)) for x in door]
+    if in_front:
+        parts.append(_face(rng, (in_front[0], 0.01), (in_front[1], 0.01), in_front[2], in_front[3]))
+    return np.concatenate(parts)
 
+
+def _door_sizes(xyz):
     scene, _ = reconstruct(xyz)
-    assert [(round(d.width, 2), round(d.height, 2)) for d in scene.doors] == [(0.9, 2.05)] and not scene.windows
+    return [(round(d.width, 2), round(d.height, 2)) for d in scene.doors], [(round(w.width, 2), round(w.height, 2)) for w in scene.windows]
+
+
+def test_a_doors_head_is_where_its_jambs_end_when_the_face_above_it_was_missed(monkeypatch):
+    import model_runtime.geometric.openings as openings
+    # The scan missed the face above a 0.9 × 2.05 m door up to 2.4 m; its jambs show up to 2.05 m.
+    xyz = _room_with_an_outside_door(np.random.default_rng(5), hole_top=2.4, jamb_top=2.05)
+    assert _door_sizes(xyz) == ([(0.9, 2.05)], [])
     monkeypatch.setattr(openings, "_head_at_its_jambs", lambda fitted, face, wall: fitted)
-    scene, _ = reconstruct(xyz)  # the face's hole alone: too tall for a door, a window reaching the floor
-    assert not scene.doors and [(round(w.width, 2), round(w.height, 2)) for w in scene.windows] == [(0.9, 2.4)]
+    assert _door_sizes(xyz) == ([], [(0.9, 2.4)])  # the face's hole alone: too tall for a door, a floor window
+
+
+def test_a_doors_head_is_where_its_jambs_end_when_something_in_the_doorway_ends_its_hole_low(monkeypatch):
+    import model_runtime.geometric.openings as openings
+    # A 0.8 × 2.1 m door; an open leaf's edge stands in the doorway's upper left, 1 cm before
+    # the face, from 1.6 m up: the face's hole there reads 1.6 m high; the jambs run on to 2.1 m.
+    xyz = _room_with_an_outside_door(np.random.default_rng(5), hole_top=2.1, jamb_top=2.1, door=(1.0, 1.8),
+                                     in_front=(1.0, 1.35, 1.6, 2.1))
+    (width, height), = _door_sizes(xyz)[0]
+    assert width == 0.8 and height == pytest.approx(2.1, abs=0.04)
+    monkeypatch.setattr(openings, "_head_at_its_jambs", lambda fitted, face, wall: fitted)
+    assert _door_sizes(xyz)[0] == [(0.8, 1.6)]
 
 
 def test_a_narrow_window_on_a_coarse_image_is_found():
