@@ -4,7 +4,8 @@ The holes are the refinement's (`refine.holes`: a face image's empty runs that g
 through the wall). On a partition the other face must be open there too. Each
 candidate is then fitted exactly as the refinement fits a predicted opening
 (`refine.openings.fit_opening`; a hole from the floor as a door is; a window's side
-the fit puts far outside its hole goes back onto the hole's; in an outside wall, the
+the fit puts far outside its hole goes back onto the hole's, and so does the top of
+one a reveal cluster found; in an outside wall, the
 jambs' reveal has the last word on a height the face misleads the fit about: a
 window's bottom goes down to where a jamb reaches, a door's top to where its jambs
 end), and kept only if
@@ -64,6 +65,7 @@ def find_openings(scene: Scene, xyz: np.ndarray) -> Scene:
     candidates: list = []
     density = {}  # points per m² on each wall's face
     outlined = {}  # the window candidates their reveal outlines (`_outlines`): id → the sides it shows
+    clusters = set()  # the other window candidates a reveal cluster gave: its top is where the reveal's points end
     behind_spans = {}  # each wall's partition faces behind it: (offset, where along it they begin, end)
     faces = {}  # each wall's face points, for the jambs read after the fit
     for wall in scene.walls:
@@ -83,6 +85,8 @@ def find_openings(scene: Scene, xyz: np.ndarray) -> Scene:
             candidates.append(cls(id=base + len(candidates), wall0_id=wall.id, wall1_id=-1, **box_shape(wall, box)))
             if cls is Window and box in revealed and _outlines(sides := reveal_sides(face, box)):
                 outlined[candidates[-1].id] = sides
+            elif cls is Window and box in revealed:
+                clusters.add(candidates[-1].id)
     walls = scene.wall_by_id()
     openings = []
     for o in candidates:
@@ -97,7 +101,7 @@ def find_openings(scene: Scene, xyz: np.ndarray) -> Scene:
             fit = replace(fit, opening=replace(fit.opening, position=attached.position, width=attached.width,
                                                height=attached.height), edges_found=4)
         elif isinstance(attached, Window):
-            fit = replace(fit, opening=_sides_near_the_hole(fit.opening, attached, wall))
+            fit = replace(fit, opening=_sides_near_the_hole(fit.opening, attached, wall, head=attached.id in clusters))
             if not behind_spans[wall.id]:  # behind a partition's face lies the other room, no reveal
                 fit = replace(fit, opening=_down_to_its_jambs(fit.opening, faces[wall.id], wall))
         elif behind is None and not behind_spans[wall.id]:  # a door in an outside wall
@@ -148,19 +152,27 @@ def _outlines(sides: tuple[bool, bool, bool, bool]) -> bool:
     return bottom and top and (left or right)
 
 
-def _sides_near_the_hole(fitted: Window, hole: Window, wall: Wall) -> Window:
+def _sides_near_the_hole(fitted: Window, hole: Window, wall: Wall, head: bool = False) -> Window:
     """The fitted window with each side that lies more than SIDE_GROWTH outside the hole
     the face image showed put back on the hole's side: a stretch of face beside the
     window that the scan missed reads as part of the window's empty run, while the image
     took only the columns with wall below the sill (measured on the development scenes:
     windows +0.006 to +0.029, none lower; held to the hole as well, the sill and head
-    lost up to 0.01 — a sill hidden by furniture is read lower by the fit, rightly)."""
+    lost up to 0.01 — a sill hidden by furniture is read lower by the fit, rightly).
+    With `head` (the hole is a reveal cluster's, whose points end at the window's head
+    where the face above it was missed) the top too: a fit more than SIDE_GROWTH above
+    the cluster's top goes down onto it (measured on the development scenes: windows
+    +0.014 on one set of four, the others unchanged; the sill held so too lost 0.005)."""
     at, _ = geometry.offset_on_wall(fitted.position, wall)
     centre, _ = geometry.offset_on_wall(hole.position, wall)
     left, right = at - fitted.width / 2, at + fitted.width / 2
     hole_left, hole_right = centre - hole.width / 2, centre + hole.width / 2
     left = hole_left if left < hole_left - SIDE_GROWTH else left
     right = hole_right if right > hole_right + SIDE_GROWTH else right
+    bottom, top = fitted.position[2] - fitted.height / 2, fitted.position[2] + fitted.height / 2
+    hole_top = hole.position[2] + hole.height / 2
+    if head and top > hole_top + SIDE_GROWTH:
+        fitted = _with_levels(fitted, bottom, hole_top)
     if (left, right) == (at - fitted.width / 2, at + fitted.width / 2):
         return fitted
     x, y = np.array(wall.a[:2]) + geometry.wall_vector(wall)[0] * (left + right) / 2

@@ -710,6 +710,29 @@ def test_a_windows_bottom_is_where_a_jamb_reaches_when_something_against_the_wal
     assert bottoms() == [pytest.approx(1.3, abs=0.03)]
 
 
+def test_a_windows_top_is_where_its_reveal_ends_when_the_sparse_face_above_it_was_missed(monkeypatch):
+    import model_runtime.geometric.openings as openings
+    rng = np.random.default_rng(4)
+    x0, x1, z0, z1 = 1.4, 2.2, 0.9, 2.0
+    xyz = _two_rooms(rng, reveal=False, window=(x0, x1, z0, z1))
+    # The south wall scanned sparsely (40 points per m², too few for the face image to
+    # show the window), and missed above the window up to 2.3 m; the reveal shows the
+    # sill and the right jamb only, up to 1.97 m: a cluster of reveal points, no outline.
+    south = (np.abs(xyz[:, 1]) < 0.015) & (xyz[:, 0] < 4.0) & (xyz[:, 2] > 0.01) & (xyz[:, 2] < 2.59)
+    face = rng.uniform([0, 0, 0], [4, 0, 2.6], (416, 3))
+    face = face[~((face[:, 0] > x0) & (face[:, 0] < x1) & (face[:, 2] > z0) & (face[:, 2] < 2.3))]
+    reveal = _window_reveal(rng, x0, x1, z0, z1)
+    reveal = reveal[(reveal[:, 2] < z1 - 0.03) & (reveal[:, 0] > x0 + 0.03)]
+    xyz = np.r_[xyz[~south], face, reveal]
+
+    def tops():
+        return [round(w.position[2] + w.height / 2, 2) for w in reconstruct(xyz)[0].windows]
+
+    assert tops() == [pytest.approx(1.95, abs=0.05)]  # the reveal's points' top
+    monkeypatch.setattr(openings, "SIDE_GROWTH", 10.0)  # the fit's edges kept: its head where the face begins again
+    assert tops() == [pytest.approx(2.3, abs=0.2)]
+
+
 def _room_with_an_outside_door(rng, hole_top: float, jamb_top: float, door=(1.0, 1.9), in_front=None):
     """A 4 × 3 m room, ceiling 2.6 m, with a door (x0, x1) in its south wall (y = 0): the
     face open from the floor to `hole_top`, the jambs through the wall seen up to
