@@ -11,7 +11,9 @@ furniture does not:
     the square corner its outer walls would meet in,
     ──▶ the strongest few lines through the points inside that corner, away from both
         walls, nearest the corner first (furniture stands inside the cut, not beyond it)
-    ──▶ the first whose points lie on it from wall to wall cuts the corner.
+    ──▶ the first whose points lie on it from wall to wall cuts the corner — or, where
+        another does up to REVEAL_BEHIND farther from the corner, that one: the first
+        was a window's reveal behind the cut's face.
 
 Works on the room loops in the frame where both wall families are axis-aligned
 (`directions.to_oblique`), before walls are made of them; the refinement then fits the
@@ -32,10 +34,14 @@ BAND = 0.03  # m: a diagonal's points lie this close to its line
 BIN = 0.05  # m: resolution of a wall's coverage
 EMPTY = 0.3  # a stretch of wall is without points if fewer of its bins than this have points
 MIN_POINTS = 12
-SPAN = 0.6  # share of the cut's length (in SPAN_BIN bins) that its points must cover
+SPAN = 0.5  # share of the cut's length (in SPAN_BIN bins) that its points must cover (a window in the cut leaves
+# its face bare over half of it; measured against 0.6 on the development scenes: walls +0.005 and +0.002 on two
+# sets, +0.011 on a hard set with 70 % of the points, nothing lower)
 SPAN_BIN = 0.1  # m
 DIAGONAL_ANGLES = (16.0, 74.0)  # degrees from a wall's normal: the directions a cut may take
 DIAGONAL_STEP = 2.0  # degrees
+REVEAL_BEHIND = 0.3  # m: a cut's line this much nearer the corner than another is a window's reveal behind its face
+# (measured on the development scenes: walls +0.013 on a hard set, +0.012 with 1 cm more noise or 70 % of the points)
 TOP_LINES = 4  # the strongest diagonal lines tried, nearest the corner first
 
 
@@ -77,15 +83,20 @@ def _cut(top: np.ndarray, before: np.ndarray, corner: np.ndarray, after: np.ndar
         return None
     # The strongest lines, nearest the corner first: the wall bounds the room, and a cabinet set
     # square to the cut stands inside it, its top's edges often holding more points than the wall.
+    # But a window in the cut has its reveal behind the face, nearer the corner: of the lines that
+    # cut it within REVEAL_BEHIND of the first, the farthest from the corner is the face.
     # Each is checked against the walls' points near the corner only (a scan's whole top is large).
     near = top[(back > -BAND) & (back < max_a + BAND) & (into > -BAND) & (into < max_b + BAND)]
     if _coverage(near, corner - ua * MIN_CUT, corner) >= EMPTY or _coverage(near, corner, corner + ub * MIN_CUT) >= EMPTY:
         return None  # the walls run into the corner: no cut, whatever stands inside it
-    for inliers in _diagonal_lines(pts):
-        cut = _fitted_cut(near, pts, inliers, corner, ua, ub, max_a, max_b)
-        if cut is not None:
-            return cut
-    return None
+    first, cut = None, None
+    for offset, inliers in _diagonal_lines(pts):
+        if first is not None and offset > first + REVEAL_BEHIND:
+            break
+        fitted = _fitted_cut(near, pts, inliers, corner, ua, ub, max_a, max_b)
+        if fitted is not None:
+            first, cut = (offset if first is None else first), fitted
+    return cut
 
 
 def _fitted_cut(top, pts, inliers, corner, ua, ub, max_a: float, max_b: float):
@@ -119,10 +130,10 @@ def _fitted_cut(top, pts, inliers, corner, ua, ub, max_a: float, max_b: float):
     return start, end
 
 
-def _diagonal_lines(pts: np.ndarray) -> list[np.ndarray]:
-    """The points on each of the TOP_LINES diagonal lines that hold the most of them (a Hough
-    vote over the diagonal directions, within BAND of each line), nearest the corner
-    first. Each line is voted for by the points no stronger line has taken, so a line
+def _diagonal_lines(pts: np.ndarray) -> list[tuple[float, np.ndarray]]:
+    """(distance from the corner, the points on it) of each of the TOP_LINES diagonal lines
+    that hold the most points (a Hough vote over the diagonal directions, within BAND of
+    each line), nearest the corner first. Each line is voted for by the points no stronger line has taken, so a line
     turned a little is not found twice. The corner's box can hold more than the diagonal
     (heavy-tailed noise off both walls, a shelf's or cabinet's top), and a fit to all of
     them leans toward the rest."""
@@ -149,7 +160,7 @@ def _diagonal_lines(pts: np.ndarray) -> list[np.ndarray]:
         _, on, direction = best
         lines.append((float(np.median(offset[on, direction])), on))
         free &= ~on
-    return [on for _, on in sorted(lines, key=lambda v: v[0])]
+    return sorted(lines, key=lambda v: v[0])
 
 
 def cut_corners(loops, top: np.ndarray):

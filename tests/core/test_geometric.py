@@ -520,7 +520,8 @@ def test_a_partitions_far_face_is_read_where_the_shared_lines_own_row_lies_on_th
     assert np.allclose([x for x, _ in moved[1]], [4.16, 7, 7, 4.16], atol=0.02)
 
 
-def test_a_corner_cut_by_a_diagonal_wall_is_cut():
+def test_a_corner_cut_by_a_diagonal_wall_is_cut(monkeypatch):
+    from model_runtime.geometric import corners
     from model_runtime.geometric.corners import cut_corners
     rng = np.random.default_rng(4)
     # A 5 × 4 room whose north-east corner is cut from (4, 4) to (5, 3.2): the walls' points
@@ -546,6 +547,25 @@ def test_a_corner_cut_by_a_diagonal_wall_is_cut():
     cabinet = np.r_[line((4.6, 2.9), (3.9, 3.46), 300), line((4.3, 2.6), (3.6, 3.16), 300)]
     furnished = cut_corners([[(0, 0), (5, 0), (5, 4), (0, 4)]], np.r_[top, cabinet])[0]
     assert np.allclose(sorted(furnished), [(0, 0), (0, 4), (4, 4), (5, 0), (5, 3.2)], atol=0.03)
+    # A window in the cut, 0.62 m of its 1.28 m: its face shows only either side, and the
+    # glazing frame set 10 cm into the reveal (running 5 cm past each jamb) makes a line
+    # as long, and stronger, nearer the corner. The cut is the face.
+    diagonal = np.array((4.0, 4.0)) - (5.0, 3.2)
+    length = float(np.linalg.norm(diagonal))
+    u, out = diagonal / length, np.array((0.625, 0.781))  # along the cut; its normal, toward the corner
+    w0, w1 = (length - 0.62) / 2, (length + 0.62) / 2
+    t = rng.uniform(0, length, 260)
+    t = t[(t < w0) | (t > w1)]
+    face = (5.0, 3.2) + np.outer(t, u) + rng.normal(0, 0.005, (len(t), 2))
+    frame = (5.0, 3.2) + np.outer(rng.uniform(w0 - 0.05, w1 + 0.05, 120), u) + np.outer(rng.normal(0.1, 0.005, 120), out)
+    walls = np.r_[line((0, 0), (5, 0), 500), line((5, 0), (5, 3.2), 320), line((4, 4), (0, 4), 400), line((0, 4), (0, 0), 400)]
+
+    def windowed():
+        return sorted(cut_corners([[(0, 0), (5, 0), (5, 4), (0, 4)]], np.r_[walls, face, frame])[0])
+
+    assert np.allclose(windowed(), [(0, 0), (0, 4), (4, 4), (5, 0), (5, 3.2)], atol=0.03)
+    monkeypatch.setattr(corners, "REVEAL_BEHIND", 0.0)  # the line nearest the corner: the frame's
+    assert not np.allclose(windowed(), [(0, 0), (0, 4), (4, 4), (5, 0), (5, 3.2)], atol=0.03)
 
 
 def test_a_window_in_a_sparsely_scanned_wall_is_found_from_its_reveal():
