@@ -14,7 +14,10 @@ of it, its confidences telling the user which entities to check — or when both
 the same lines (AGREE of each one's wall length along the other's walls) and the
 network, with no less support, reads them with fewer walls: its walls were refined
 onto those lines, so it is as exact there, and the geometric method's extra walls are
-steps it took around furniture standing against a wall. The network's scene then takes in
+steps it took around furniture standing against a wall — unless one of them runs
+parallel to none of the network's: a corner the points show cut by a diagonal wall,
+which the network squared off (measured on the development scenes: a hard set's
+walls +0.009, one scene's 0.78 → 1.00; nothing else moved). The network's scene then takes in
 the geometric walls it missed that the points show (confidence at least CLEAR, not
 along a wall of its own), and carries the geometric method's doors and windows where
 they fit its walls, each on one parallel to the wall it was found in, a door it found
@@ -91,7 +94,8 @@ def choose(network: Scene, geometric: Scene) -> tuple[Scene, dict]:
     """(the chosen scene, {"chosen": "network" | "geometric", "support": {...}})."""
     s_net, s_geo = support(network), support(geometric)
     take_network = (not geometric.walls or s_net > s_geo + MARGIN * max(abs(s_net), abs(s_geo), 1e-9)
-                    or (len(network.walls) < len(geometric.walls) and s_net >= s_geo and _same_lines(network, geometric)))
+                    or (len(network.walls) < len(geometric.walls) and s_net >= s_geo and _same_lines(network, geometric)
+                        and not _directions_it_lacks(geometric, network)))
     take_geometric = not take_network
     moved = 0
     if take_geometric:
@@ -108,6 +112,12 @@ def _same_lines(a: Scene, b: Scene) -> bool:
     length lies along the other's walls."""
     return all(sum(_overlap(w, other.walls) for w in one.walls) >= AGREE * sum(geometry.wall_vector(w)[1] for w in one.walls)
                for one, other in ((a, b), (b, a)))
+
+
+def _directions_it_lacks(scene: Scene, other: Scene) -> list[Wall]:
+    """The walls of `scene` parallel to none of `other`'s: a corner the points show cut by
+    a diagonal wall, which a reading without that direction squares off."""
+    return [w for w in scene.walls if not any(geometry.are_parallel(w, o) for o in other.walls)]
 
 
 def _weak_walls_onto_network(geometric: Scene, network: Scene) -> tuple[Scene, int]:

@@ -9,7 +9,7 @@ import pytest
 from model_runtime import geometry, language
 from model_runtime.geometric import reconstruct
 from model_runtime.geometric.rooms import Grid, room_cells, room_loops
-from model_runtime.hybrid import choose, support
+from model_runtime.hybrid import _same_lines, choose, support
 from model_runtime.language import Scene, Wall
 from model_runtime.metrics import score_scene
 from model_runtime.synth import generate_scene
@@ -333,6 +333,11 @@ def test_hybrid_takes_the_network_where_both_read_the_same_lines_and_it_needs_fe
     assert choose(Scene(walls=room(3.3, 0.8)), geometric)[1]["chosen"] == "geometric"
     # Fewer walls alone is no reason: the network missing one is not the simpler reading.
     assert choose(Scene(walls=room(3.0, 0.8)[:3]), Scene(walls=room(3.0, 0.8)))[1]["chosen"] == "geometric"
+    # Nor where the geometric scene's extra wall is a diagonal cutting a corner the network squared off.
+    corners = [(0, 0), (4, 0), (4, 2.6), (3.6, 3.0), (0, 3.0)]
+    cut = [_wall(i, corners[i], corners[(i + 1) % 5], 0.8) for i in range(5)]
+    assert _same_lines(Scene(walls=room(3.0, 0.8)), Scene(walls=cut))
+    assert choose(Scene(walls=room(3.0, 0.82)), Scene(walls=cut))[1]["chosen"] == "geometric"
 
 
 def test_a_wall_written_twice_adds_no_support():
