@@ -6,7 +6,8 @@ data layer's canonical frame). numpy only.
 
     points near the ceiling ──face_lines──▶ x = c and y = c lines where walls' faces are
     lines ──▶ a grid of cells; each cell edge a wall or not (points along it, up to the
-              ceiling: the room's, where a wardrobe's top reads as its cells' ceiling)
+              ceiling: the room's, where a wardrobe's top reads as its cells' ceiling;
+              no floor right beside it on both sides, as furniture has)
     cells ──▶ outside (reached from beyond the scan without crossing a wall), solid
               (the inside of a partition: thin, walled on both long sides), or free
     free cells joined through open edges ──▶ rooms ──▶ each room's boundary: its walls
@@ -42,6 +43,9 @@ SAME_FACE = 0.1  # m: a line this near a wall's line, and parallel, reads the sa
 WALL_COVERAGE = 0.45  # share of a cell edge with points along it for the edge to be a wall (measured on the
 # development scenes against 0.5: walls +0.004/0/+0.015/+0.013, mean F1 +0.003; the same sign with 1 cm more
 # noise and with 70 % or 85 % of the points; 0.4 and 0.35 no better, 0.3 worse)
+FLOOR_SURFACE = 0.03  # m: points this close to the floor (z = 0) are the floor's own
+FLOOR_BESIDE = (0.025, 0.07)  # m either side of a line: where the floor shows right up to what stands on it
+FLOOR_RUNS_ON = 0.6  # share of an edge's covered stretch with the floor beside it on both sides: furniture, no wall
 BEHIND_REACH = (0.35, 1.2)  # m: how far behind a wardrobe's front the wall it stands against is
 PARTITION_MAX = 0.32  # m: a cell this thin between two walls is the inside of a partition
 GAP_FILL = 1.0  # m: an open stretch of a line this short between two walls is filled
@@ -129,10 +133,20 @@ def wall_edges(xyz: np.ndarray, xs: np.ndarray, ys: np.ndarray, ceiling: np.ndar
     a wall; so with `room_ceiling` (`ceiling_map`'s second map) an edge that reaches
     only the low local ceiling, not the room's, is furniture where a line BEHIND_REACH
     from it (too far for a partition's other face) has an edge that reaches the room's
-    ceiling over the same stretch: the wall the wardrobe stands against."""
+    ceiling over the same stretch: the wall the wardrobe stands against. And an edge
+    whose covered stretch has the floor's own points right beside it on both sides
+    (FLOOR_BESIDE, along FLOOR_RUNS_ON of it) is something standing in the room — a
+    desk's or a table's side, whose top can read as its cells' ceiling where the scan
+    missed the ceiling above — never a wall: beyond a wall's face lies the wall itself,
+    a partition's inside or the outside, with no floor (measured on the development
+    scenes: walls +0.008, +0.004 and +0.018 on three sets of four, the first unchanged;
+    means +0.006, +0.002, +0.004, the fourth set's doors −0.003 and windows −0.004; with
+    1 cm more noise or 70 % of the points kept, no mean lower by more than 0.001). Only the covered stretch is read: through a doorway
+    in the edge the floor runs on, and nothing stands there."""
     z = xyz[:, 2]
     body = xyz[(z > EDGE_FLOOR) & (z < ceiling - 0.05)]
     top = xyz[(z > ceiling - TOP_Z[0]) & (z < ceiling - TOP_Z[1])]
+    floor = xyz[np.abs(z) < FLOOR_SURFACE]
     high = xyz[(z > room_ceiling - TOP_Z[0]) & (z < room_ceiling - TOP_Z[1])] if room_ceiling is not None else None
     step = _edge_bin(top, xs, ys)
     wall_x = np.zeros((len(xs), max(len(ys) - 1, 0)), bool)
@@ -145,15 +159,20 @@ def wall_edges(xyz: np.ndarray, xs: np.ndarray, ys: np.ndarray, ceiling: np.ndar
         bins = np.floor((other - lo) / step + 0.5).astype(np.int64)
         body_near, top_near = _line_lookup(body, axis), _line_lookup(top, axis)
         high_near = _line_lookup(high, axis) if high is not None else None
+        floor_ahead = _line_lookup(floor, axis, FLOOR_BESIDE)
+        floor_behind = _line_lookup(floor, axis, (-FLOOR_BESIDE[1], -FLOOR_BESIDE[0]))
         reaches_room = np.zeros_like(walls)
         continues = np.zeros_like(walls)  # covered, and seen a little near the ceiling
         for i, c in enumerate(lines):
             covered = _coverage(body_near(c), lo, n, step)
             reaches = _coverage(top_near(c), lo, n, step)
             reaches_high = _coverage(high_near(c), lo, n, step) if high_near else None
+            floor_on = covered & _coverage(floor_ahead(c), lo, n, step) & _coverage(floor_behind(c), lo, n, step)
             for j in range(len(other) - 1):
                 a, b = bins[j], max(bins[j + 1], bins[j] + 1)
-                continues[i, j] = covered[a:b].mean() >= WALL_COVERAGE and reaches[a:b].mean() >= CONTINUED_TOP
+                standing = floor_on[a:b].sum() >= FLOOR_RUNS_ON * max(int(covered[a:b].sum()), 1)
+                continues[i, j] = covered[a:b].mean() >= WALL_COVERAGE and reaches[a:b].mean() >= CONTINUED_TOP \
+                    and not standing
                 walls[i, j] = continues[i, j] and reaches[a:b].mean() >= TOP_SUPPORT
                 if reaches_high is not None:
                     reaches_room[i, j] = walls[i, j] and reaches_high[a:b].mean() >= TOP_SUPPORT
@@ -202,12 +221,12 @@ def _crossed(across: np.ndarray, lines: np.ndarray, i: int) -> np.ndarray:
     return across[:, below].any(1) & across[:, above].any(1)
 
 
-def _line_lookup(points: np.ndarray, axis: int):
-    """A lookup: for a line `axis` = c, the other coordinate of the points within
-    EDGE_BAND of it (sorted once, sliced per line)."""
+def _line_lookup(points: np.ndarray, axis: int, band: tuple[float, float] = (-EDGE_BAND, EDGE_BAND)):
+    """A lookup: for a line `axis` = c, the other coordinate of the points from c + band[0]
+    to c + band[1] (within EDGE_BAND of it by default; sorted once, sliced per line)."""
     order = np.argsort(points[:, axis], kind="stable")
     along, across = points[order, axis], points[order, 1 - axis]
-    return lambda c: across[np.searchsorted(along, c - EDGE_BAND):np.searchsorted(along, c + EDGE_BAND)]
+    return lambda c: across[np.searchsorted(along, c + band[0]):np.searchsorted(along, c + band[1])]
 
 
 def _edge_bin(top: np.ndarray, xs: np.ndarray, ys: np.ndarray) -> float:

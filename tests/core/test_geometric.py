@@ -1071,3 +1071,29 @@ def test_a_wall_seen_along_just_under_half_of_a_cell_edge_is_still_a_wall():
         y, z = rng.uniform(0.0, seen, 6000), rng.uniform(0.0, 2.5, 6000)
         xyz = np.c_[np.full(len(y), 3.0), y, z]
         assert wall_edges(xyz, xs, ys, np.full(len(xyz), 2.5)).wall_x[1].tolist() == [walled]
+
+
+def test_what_has_the_floor_right_beside_it_on_both_sides_is_no_wall(monkeypatch):
+    """The line x = 3 from y = 0 to 2 is one cell edge, covered from the floor to the
+    ceiling band (a desk's side whose top reads as the ceiling where the scan missed the
+    ceiling above it). With the floor's own points right up to it on both sides it stands
+    in the room: no wall. A partition's face, 12 cm from its other face, has no floor on
+    the far side: a wall, floor or not on its own side."""
+    from model_runtime.geometric import rooms
+    from model_runtime.geometric.rooms import wall_edges
+    rng = np.random.default_rng(9)
+    xs, ys = np.array([0.0, 3.0, 6.0]), np.array([0.0, 2.0])
+    face = np.c_[np.full(4000, 3.0), rng.uniform(0.0, 2.0, 4000), rng.uniform(0.0, 2.5, 4000)]
+
+    def floor(x0, x1, n=6000):
+        return np.c_[rng.uniform(x0, x1, n), rng.uniform(0.0, 2.0, n), rng.normal(0.0, 0.004, n)]
+
+    def walled(xyz):
+        return wall_edges(xyz, xs, ys, np.full(len(xyz), 2.5)).wall_x[1].tolist()
+
+    standing = np.r_[face, floor(0.0, 2.99), floor(3.01, 6.0)]
+    assert walled(standing) == [False]
+    partition = np.r_[face, floor(0.0, 2.99), floor(3.12, 6.0)]  # the next room's floor begins behind the other face
+    assert walled(partition) == [True]
+    monkeypatch.setattr(rooms, "FLOOR_RUNS_ON", 1.01)  # never furniture
+    assert walled(standing) == [True]
