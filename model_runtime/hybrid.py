@@ -17,9 +17,9 @@ onto those lines, so it is as exact there, and the geometric method's extra wall
 steps it took around furniture standing against a wall — unless one of them runs
 parallel to none of the network's: a corner the points show cut by a diagonal wall,
 which the network squared off (measured on the development scenes: a hard set's
-walls +0.009, one scene's 0.78 → 1.00; nothing else moved). The network's scene then takes in
-the geometric walls it missed that the points show (confidence at least CLEAR, not
-along a wall of its own), and carries the geometric method's doors and windows where
+walls +0.009, one scene's 0.78 → 1.00; nothing else moved). The network's scene then
+takes in the geometric walls it missed that the points show (confidence at least
+CLEAR, not along a wall of its own), and carries the geometric method's doors and windows where
 they fit its walls, each on one parallel to the wall it was found in, a door it found
 on one face only that goes through two of them centred between them (the network
 places few openings yet). Otherwise the geometric scene stands: where both explain

@@ -133,8 +133,8 @@ def _fitted_cut(top, pts, inliers, corner, ua, ub, max_a: float, max_b: float):
 def _diagonal_lines(pts: np.ndarray) -> list[tuple[float, np.ndarray]]:
     """(distance from the corner, the points on it) of each of the TOP_LINES diagonal lines
     that hold the most points (a Hough vote over the diagonal directions, within BAND of
-    each line), nearest the corner first. Each line is voted for by the points no stronger line has taken, so a line
-    turned a little is not found twice. The corner's box can hold more than the diagonal
+    each line), nearest the corner first. Each line is voted for by the points no
+    stronger line has taken, so a line turned a little is not found twice. The corner's box can hold more than the diagonal
     (heavy-tailed noise off both walls, a shelf's or cabinet's top), and a fit to all of
     them leans toward the rest."""
     angles = np.radians(np.arange(DIAGONAL_ANGLES[0], DIAGONAL_ANGLES[1] + 1e-9, DIAGONAL_STEP))

@@ -141,8 +141,9 @@ def wall_edges(xyz: np.ndarray, xs: np.ndarray, ys: np.ndarray, ceiling: np.ndar
     a partition's inside or the outside, with no floor (measured on the development
     scenes: walls +0.008, +0.004 and +0.018 on three sets of four, the first unchanged;
     means +0.006, +0.002, +0.004, the fourth set's doors −0.003 and windows −0.004; with
-    1 cm more noise or 70 % of the points kept, no mean lower by more than 0.001). Only the covered stretch is read: through a doorway
-    in the edge the floor runs on, and nothing stands there."""
+    1 cm more noise or 70 % of the points kept, no mean lower by more than 0.001). Only
+    the covered stretch is read: through a doorway in the edge the floor runs on, and
+    nothing stands there."""
     z = xyz[:, 2]
     body = xyz[(z > EDGE_FLOOR) & (z < ceiling - 0.05)]
     top = xyz[(z > ceiling - TOP_Z[0]) & (z < ceiling - TOP_Z[1])]
