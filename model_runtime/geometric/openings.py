@@ -55,7 +55,6 @@ SURE_STEP = 0.1  # fits whose confidences round alike are equally sure (measured
 MIN_FACE_DENSITY = 10.0  # points per m²: a face seen more sparsely tells nothing of its holes
 JAMB_BELOW = 0.05  # m: jambs ending this far beyond a fitted edge move it (a window's bottom down, a door's top down)
 JAMB_QUANTILE = 0.01  # how low a jamb reaches: its points' quantile, clear of a stray one
-RAISE_ON = 1
 MIN_SILL = 0.2  # m above the floor: a jamb reaching lower is a floor window's, which the fit reads as a door's
 
 
@@ -169,8 +168,8 @@ def _sides_near_the_hole(fitted: Window, hole: Window, wall: Wall, head: bool = 
     hole_left, hole_right = centre - hole.width / 2, centre + hole.width / 2
     left = hole_left if left < hole_left - SIDE_GROWTH else left
     right = hole_right if right > hole_right + SIDE_GROWTH else right
-    bottom, top = fitted.position[2] - fitted.height / 2, fitted.position[2] + fitted.height / 2
-    hole_top = hole.position[2] + hole.height / 2
+    bottom, top = _levels(fitted)
+    hole_top = _levels(hole)[1]
     if head and top > hole_top + SIDE_GROWTH:
         fitted = _with_levels(fitted, bottom, hole_top)
     if (left, right) == (at - fitted.width / 2, at + fitted.width / 2):
@@ -189,6 +188,11 @@ def _jambs(fitted, face, wall: Wall) -> list[np.ndarray]:
     return [jamb for jamb in sides if len(jamb) >= REVEAL_MIN // 2]
 
 
+def _levels(opening) -> tuple[float, float]:
+    """(bottom, top) of an opening."""
+    return opening.position[2] - opening.height / 2, opening.position[2] + opening.height / 2
+
+
 def _with_levels(fitted, bottom: float, top: float):
     return replace(fitted, position=(fitted.position[0], fitted.position[1], (bottom + top) / 2), height=top - bottom)
 
@@ -203,7 +207,7 @@ def _down_to_its_jambs(fitted: Window, face, wall: Wall) -> Window:
     jambs to reach as low moved fewer and gained less; raising the head to the jambs'
     top changed nothing; widening a window to its sill's or head's reveal lost up to
     0.037: a neighbour's reveal ran on past a narrow pier)."""
-    bottom, top = fitted.position[2] - fitted.height / 2, fitted.position[2] + fitted.height / 2
+    bottom, top = _levels(fitted)
     lowest = [float(np.quantile(jamb[jamb < top], JAMB_QUANTILE)) for jamb in _jambs(fitted, face, wall)
               if np.any(jamb < top)]
     if not lowest or not geometry.wall_base(wall) + MIN_SILL < min(lowest) < bottom - JAMB_BELOW:
@@ -224,7 +228,7 @@ def _head_at_its_jambs(fitted: Door, face, wall: Wall) -> Door:
     but both jambs run on past it — the top goes up to the lower jamb's end (one door on
     the development scenes, a hard set's doors +0.041, and as much with the scans
     perturbed; nothing else moved)."""
-    bottom, top = fitted.position[2] - fitted.height / 2, fitted.position[2] + fitted.height / 2
+    bottom, top = _levels(fitted)
     base = geometry.wall_base(wall)
     lowest_head, highest_head = base + DOOR_MIN_TOP, base + DOOR_TALLEST
     if lowest_head <= top <= highest_head:
