@@ -7,8 +7,8 @@ candidate is then fitted exactly as the refinement fits a predicted opening
 the fit puts far outside its hole goes back onto the hole's, and so does the top of
 one a reveal cluster found; in an outside wall, the
 jambs' reveal has the last word on a height the face misleads the fit about: a
-window's bottom goes down to where a jamb reaches, a door's top to where its jambs
-end), and kept only if
+window's bottom goes down to where a jamb reaches, or up from the floor to a sill both
+jambs begin at, a door's top to where its jambs end), and kept only if
 that finds its edges and the fitted rectangle still has an opening's size: a hole from
 the floor through an outside wall that is no door's size is a window reaching the
 floor. A window through a partition must be fitted surely (PARTITION_WINDOW): rooms
@@ -56,6 +56,7 @@ MIN_FACE_DENSITY = 10.0  # points per m²: a face seen more sparsely tells nothi
 JAMB_BELOW = 0.05  # m: jambs ending this far beyond a fitted edge move it (a window's bottom down, a door's top down)
 JAMB_QUANTILE = 0.01  # how low a jamb reaches: its points' quantile, clear of a stray one
 MIN_SILL = 0.2  # m above the floor: a jamb reaching lower is a floor window's, which the fit reads as a door's
+FLOOR_REACH = 0.02  # m: a fitted bottom this near the floor is the floor
 
 
 def find_openings(scene: Scene, xyz: np.ndarray) -> Scene:
@@ -106,6 +107,8 @@ def find_openings(scene: Scene, xyz: np.ndarray) -> Scene:
         elif behind is None and not behind_spans[wall.id]:  # a door in an outside wall
             fit = replace(fit, opening=_head_at_its_jambs(fit.opening, faces[wall.id], wall))
         sized = _as_sized(fit.opening, wall, behind)
+        if isinstance(sized, Window) and isinstance(attached, Door) and not behind_spans[wall.id]:
+            sized = _up_to_its_jambs(sized, faces[wall.id], wall)  # fitted from the floor, in an outside wall
         sure = 0.25 * fit.edges_found * fit.emptiness
         if fit.edges_found < 3 or sized is None:
             continue
@@ -213,6 +216,31 @@ def _down_to_its_jambs(fitted: Window, face, wall: Wall) -> Window:
     if not lowest or not geometry.wall_base(wall) + MIN_SILL < min(lowest) < bottom - JAMB_BELOW:
         return fitted
     return _with_levels(fitted, min(lowest), top)
+
+
+def _up_to_its_jambs(fitted: Window, face, wall: Wall) -> Window:
+    """A window fitted from the floor (its hole reads open down to it) with its bottom
+    raised to its sill, where both jambs' reveals begin more than MIN_SILL above the
+    floor and the reveal shows the sill there between them: something in front of the
+    wall below a window — a chair, a stretch of face the scan missed — opens the face
+    down to the floor, but the hole through the wall begins at the sill, which only a
+    window has (measured on the development scenes: windows +0.007 on one hard set of
+    four — three windows of one scene read down to the floor — the others unchanged,
+    and unchanged on all four with the scans perturbed; on the jambs alone, without the
+    sill, windows −0.011 and −0.007 on the hard sets: a floor window's jambs are hidden
+    low by what stands before it as often)."""
+    bottom, top = _levels(fitted)
+    base = geometry.wall_base(wall)
+    jambs = [jamb[jamb < top] for jamb in _jambs(fitted, face, wall)]
+    if bottom > base + FLOOR_REACH or len(jambs) < 2 or not all(len(jamb) for jamb in jambs):
+        return fitted
+    sill = min(float(np.quantile(jamb, JAMB_QUANTILE)) for jamb in jambs)  # both begin above it
+    if sill < base + MIN_SILL or top - sill < WINDOW_MIN_HEIGHT:
+        return fitted
+    s, z, d, _ = face
+    at, _ = geometry.offset_on_wall(fitted.position, wall)
+    on_sill = behind_face(d) & (np.abs(s - at) < fitted.width / 2 - REVEAL_EDGE) & (np.abs(z - sill) < REVEAL_EDGE)
+    return _with_levels(fitted, sill, top) if np.count_nonzero(on_sill) >= REVEAL_MIN // 2 else fitted
 
 
 def _head_at_its_jambs(fitted: Door, face, wall: Wall) -> Door:

@@ -1097,3 +1097,30 @@ def test_what_has_the_floor_right_beside_it_on_both_sides_is_no_wall(monkeypatch
     assert walled(partition) == [True]
     monkeypatch.setattr(rooms, "FLOOR_RUNS_ON", 1.01)  # never furniture
     assert walled(standing) == [True]
+
+
+def test_a_window_read_down_to_the_floor_stands_on_the_sill_its_jambs_begin_at():
+    from model_runtime.geometric.openings import _up_to_its_jambs
+    from model_runtime.language import Wall, Window
+    rng = np.random.default_rng(6)
+    wall = Wall(id=0, a=(0.0, 0.0, 0.0), b=(4.0, 0.0, 0.0), height=2.6)
+    # Fitted from the floor: something before the wall below the window opened its face down to it.
+    fitted = Window(id=2000, wall0_id=0, wall1_id=-1, position=(1.8, 0.0, 1.2), width=0.8, height=2.4)
+
+    def reveal(jamb_foot, sill=True):
+        """(s, z, d) of the reveal behind the face: both jambs from `jamb_foot` to the top, the sill at it."""
+        z, depth = (g.ravel() for g in np.meshgrid(np.arange(jamb_foot, 2.4, 0.03), np.arange(0.05, 0.2, 0.03)))
+        parts = [np.c_[np.full(len(z), x), z, -depth] for x in (1.4, 2.2)]
+        if sill:
+            s, depth = (g.ravel() for g in np.meshgrid(np.arange(1.45, 2.15, 0.03), np.arange(0.05, 0.2, 0.03)))
+            parts.append(np.c_[s, np.full(len(s), jamb_foot), -depth])
+        p = np.concatenate(parts) + rng.normal(0, 0.003, (sum(len(q) for q in parts), 3))
+        return p[:, 0], p[:, 1], p[:, 2], 4.0
+
+    def bottom(face):
+        w = _up_to_its_jambs(fitted, face, wall)
+        return round(w.position[2] - w.height / 2, 2), round(w.position[2] + w.height / 2, 2)
+
+    assert bottom(reveal(0.9)) == (pytest.approx(0.9, abs=0.02), 2.4)  # on its sill, its head kept
+    assert bottom(reveal(0.9, sill=False)) == (0.0, 2.4)  # no sill seen: a floor window whose jambs were hidden low
+    assert bottom(reveal(0.1)) == (0.0, 2.4)  # jambs from the floor: a floor window
