@@ -1124,3 +1124,37 @@ def test_a_window_read_down_to_the_floor_stands_on_the_sill_its_jambs_begin_at()
     assert bottom(reveal(0.9)) == (pytest.approx(0.9, abs=0.02), 2.4)  # on its sill, its head kept
     assert bottom(reveal(0.9, sill=False)) == (0.0, 2.4)  # no sill seen: a floor window whose jambs were hidden low
     assert bottom(reveal(0.1)) == (0.0, 2.4)  # jambs from the floor: a floor window
+
+
+def _corridor_with_a_wardrobe(rng):
+    """A corridor 5 × 1.1 m beside a room 5 × 2.98 m, a 0.12 m partition between them,
+    ceiling 2.6 m; a wardrobe 0.6 × 0.7 m, 2.45 m tall, against the corridor's far wall,
+    its front 0.4 m short of the partition."""
+    h = 2.6
+    parts = []
+    for corners in (((0, 0), (5, 0), (5, 1.1), (0, 1.1)), ((0, 1.22), (5, 1.22), (5, 4.2), (0, 4.2))):
+        for k in range(4):
+            holes = [(2.2, 2.8, -1.0, 2.45)] if corners[0] == (0, 0) and k == 0 else []  # behind the wardrobe
+            parts.append(_face(rng, corners[k], corners[(k + 1) % 4], 0.0, h, holes=holes))
+    gx, gy = (g.ravel() for g in np.meshgrid(np.arange(0.03, 4.97, 0.06), np.arange(0.03, 4.17, 0.06)))
+    open_floor = ~(((gx > 2.2) & (gx < 2.8) & (gy < 0.7)) | ((gy > 1.1) & (gy < 1.22)))
+    parts += [np.c_[gx[open_floor], gy[open_floor], np.full(open_floor.sum(), z)] for z in (0.0, h)]
+    parts += [_face(rng, (2.2, 0.0), (2.2, 0.7), 0.0, 2.45), _face(rng, (2.8, 0.0), (2.8, 0.7), 0.0, 2.45),
+              _face(rng, (2.2, 0.7), (2.8, 0.7), 0.0, 2.45)]
+    tx, ty = (g.ravel() for g in np.meshgrid(np.arange(2.2, 2.8, 0.03), np.arange(0.0, 0.7, 0.03)))
+    parts.append(np.c_[tx, ty, np.full(len(tx), 2.45)])
+    return np.concatenate(parts)
+
+
+def test_a_tall_wardrobe_a_little_off_a_partition_does_not_cut_the_corridor_in_two(monkeypatch):
+    import model_runtime.geometric.rooms as rooms
+    xyz = _corridor_with_a_wardrobe(np.random.default_rng(7))
+
+    def lengths():
+        return sorted(round(geometry.wall_vector(w)[1], 1) for w in reconstruct(xyz)[0].walls)
+
+    # The corridor and the room, one loop each: the wardrobe's sides, which reach the
+    # ceiling band, run 0.7 m of their own — too short to be walled on to the partition.
+    assert lengths() == [1.1, 1.1, 3.0, 3.0, 5.0, 5.0, 5.0, 5.0]
+    monkeypatch.setattr(rooms, "FURNITURE_SIDE", 0.0)  # every short stretch filled: two corridors
+    assert len(lengths()) > 8
