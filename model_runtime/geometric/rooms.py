@@ -49,7 +49,8 @@ FLOOR_RUNS_ON = 0.6  # share of an edge's covered stretch with the floor beside 
 BEHIND_REACH = (0.35, 1.2)  # m: how far behind a wardrobe's front the wall it stands against is
 PARTITION_MAX = 0.32  # m: a cell this thin between two walls is the inside of a partition
 GAP_FILL = 1.0  # m: an open stretch of a line this short between two walls is filled…
-FURNITURE_SIDE = 1.0  # m: …but one from a partition's face to a line's wall shorter than this is not (`_fill_gaps`)
+FURNITURE_SIDE = 1.0  # m: …but not one from a partition's face to a box's side shorter than this (`_box_sides`)
+BOX_DEPTH = (0.2, 1.5)  # m: a box's two sides are this far apart
 CROSS_REACH = 0.3  # m: a wall this far either side of a line crosses it
 MIN_ROOM_AREA = 1.5  # m²
 MIN_ROOM_WIDTH = 0.7  # m: a room's floor area over its longest side; a corridor is wider
@@ -189,9 +190,12 @@ def wall_edges(xyz: np.ndarray, xs: np.ndarray, ys: np.ndarray, ceiling: np.ndar
     # Both directions' edges first: a gap between two walls of one line is a corridor's width,
     # not a patch the scan missed, where the corridor's walls cross the line at both its ends.
     unfilled_x, unfilled_y = wall_x.copy(), wall_y.copy()
-    for lines, other, walls, across in ((xs, ys, wall_x, unfilled_y), (ys, xs, wall_y, unfilled_x)):
+    boxes_x = _box_sides(unfilled_x, unfilled_y, xs, ys)
+    boxes_y = _box_sides(unfilled_y, unfilled_x, ys, xs)
+    for lines, other, walls, across, boxes in ((xs, ys, wall_x, unfilled_y, boxes_x), (ys, xs, wall_y, unfilled_x, boxes_y)):
         for i in range(len(lines)):
-            _fill_gaps(walls[i], np.diff(other), _crossed(across, lines, i), _across_a_partition(across, np.diff(other), i))
+            _fill_gaps(walls[i], np.diff(other), _crossed(across, lines, i), _across_a_partition(across, np.diff(other), i),
+                       boxes[i])
     return Grid(xs, ys, wall_x, wall_y)
 
 
@@ -260,38 +264,51 @@ def _across_a_partition(across: np.ndarray, lengths: np.ndarray, i: int) -> np.n
     return (lengths < PARTITION_MAX) & faced
 
 
-def _fill_gaps(edges: np.ndarray, lengths: np.ndarray, crossed: np.ndarray, in_partition: np.ndarray) -> None:
+def _box_sides(walls: np.ndarray, across: np.ndarray, lines: np.ndarray, other: np.ndarray) -> np.ndarray:
+    """Per line, which of its edges are a box's side — a wardrobe's, a cabinet's: a run
+    of wall shorter than FURNITURE_SIDE with a parallel run BOX_DEPTH beside it over
+    the same stretch (half of the longer of the two), the two joined at one end by a
+    wall across (`across`: the other direction's edges), its front or the wall it stands
+    against. A tall one reaches the ceiling band, and its sides read as walls."""
+    lengths = np.diff(other)
+    sides = np.zeros_like(walls)
+    runs = [list(true_runs(walls[i])) for i in range(len(lines))]
+    for i, line_runs in enumerate(runs):
+        for a, b in line_runs:
+            if lengths[a:b].sum() >= FURNITURE_SIDE:
+                continue
+            for i2 in np.flatnonzero((np.abs(lines - lines[i]) > BOX_DEPTH[0]) & (np.abs(lines - lines[i]) < BOX_DEPTH[1])):
+                lo, hi = sorted((i, int(i2)))
+                twin = any(lengths[max(a, a2):min(b, b2)].sum() >= 0.5 * max(lengths[a:b].sum(), lengths[a2:b2].sum())
+                           for a2, b2 in runs[i2])
+                closed = any(across[end, lo:hi].all() for end in (a, b) if end < across.shape[0])
+                if twin and closed:
+                    sides[i, a:b] = True
+                    break
+    return sides
+
+
+def _fill_gaps(edges: np.ndarray, lengths: np.ndarray, crossed: np.ndarray, in_partition: np.ndarray,
+               box_side: np.ndarray) -> None:
     """Short open stretches between two wall edges of one line become wall: a patch of
     the wall the scan missed (glass, a dark picture, a shadow), not a way through —
     unless walls cross the line at both ends of the stretch (`crossed`, per line of the
-    other direction): then it is the width of a corridor between them. A stretch from
-    where the line crosses a partition (`in_partition`, see `_across_a_partition`) to a
-    wall of the line's own is filled only where that wall, or the line beyond the
-    partition, runs on for FURNITURE_SIDE of its own (after the other stretches are
-    filled): a wardrobe's side, square to a partition it stands a little off, would
-    otherwise reach the partition and cut the room in two, while a wall with a doorway
-    beside a partition runs on (measured on the development scenes: walls +0.003,
-    +0.007, +0.012 on three sets of four, the fourth unchanged — two rooms no longer
-    split by a cabinet; with 1 cm more noise means +0.009, 0, +0.009, +0.003; with 85 %
-    of the points kept +0.002, +0.003, +0.008, 0; with 70 % −0.006 on the first set, a
-    sparse face's wall whose own runs were short, +0.001 on the fourth). The line's own
-    walls are counted without its partition crossings."""
+    other direction): then it is the width of a corridor between them; or unless it
+    runs from where the line crosses a partition's inside (`in_partition`, see
+    `_across_a_partition`) to a box's side (`box_side`, see `_box_sides`): a tall
+    wardrobe standing a little off a partition would otherwise be walled on to it and
+    cut the room in two (measured on the development scenes: walls +0.012 on one set
+    of four, a room no longer split, a hard set's windows +0.003, the rest unchanged;
+    with 1 cm more noise means +0.009, 0, +0.007, +0.001, with 85 % of the points 0, 0,
+    +0.008, 0, with 70 % −0.001, 0, 0, 0. Asking only that the line's own wall there be
+    shorter than FURNITURE_SIDE, whatever its shape, gained a little more on the
+    development scenes but split the real Aria walk's room, whose walls the sparse
+    points show in short pieces)."""
     walled = np.flatnonzero(edges)
-    from_a_partition = []
     for k0, k1 in zip(walled[:-1], walled[1:]):
         if k1 - k0 > 1 and lengths[k0 + 1:k1].sum() <= GAP_FILL and not (crossed[k0 + 1] and crossed[k1]):
-            if in_partition[k0] != in_partition[k1]:
-                from_a_partition.append((k0, k1))
-            else:
-                edges[k0 + 1:k1] = True
-    own = edges & ~in_partition
-    runs = list(true_runs(edges))
-
-    def own_length(k: int) -> float:
-        a, b = next(run for run in runs if run[0] <= k < run[1])
-        return float((lengths[a:b] * own[a:b]).sum())
-    for k0, k1 in from_a_partition:
-        if max(own_length(k0), own_length(k1)) >= FURNITURE_SIDE:
+            if in_partition[k0] != in_partition[k1] and box_side[k1 if in_partition[k0] else k0]:
+                continue
             edges[k0 + 1:k1] = True
 
 

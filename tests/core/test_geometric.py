@@ -1153,8 +1153,9 @@ def test_a_tall_wardrobe_a_little_off_a_partition_does_not_cut_the_corridor_in_t
     def lengths():
         return sorted(round(geometry.wall_vector(w)[1], 1) for w in reconstruct(xyz)[0].walls)
 
-    # The corridor and the room, one loop each: the wardrobe's sides, which reach the
-    # ceiling band, run 0.7 m of their own — too short to be walled on to the partition.
+    # The corridor and the room, one loop each: the wardrobe's sides reach the ceiling
+    # band, but a box's sides (0.7 m, 0.6 m apart, joined by its front) are not walled
+    # on to the partition.
     assert lengths() == [1.1, 1.1, 3.0, 3.0, 5.0, 5.0, 5.0, 5.0]
-    monkeypatch.setattr(rooms, "FURNITURE_SIDE", 0.0)  # every short stretch filled: two corridors
+    monkeypatch.setattr(rooms, "FURNITURE_SIDE", 0.0)  # no run is a box's side: walled on, two corridors
     assert len(lengths()) > 8
