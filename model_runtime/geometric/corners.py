@@ -95,7 +95,8 @@ def _cut(top: np.ndarray, before: np.ndarray, corner: np.ndarray, after: np.ndar
             break
         fitted = _fitted_cut(near, pts, inliers, corner, ua, ub, max_a, max_b)
         if fitted is not None:
-            first = offset if first is None else first
+            if first is None:
+                first = offset
             cut = fitted
     return cut
 

@@ -191,6 +191,13 @@ def _jambs(fitted, face, wall: Wall) -> list[np.ndarray]:
     return [jamb for jamb in sides if len(jamb) >= REVEAL_MIN // 2]
 
 
+def _jamb_feet(fitted, face, wall: Wall) -> list[float]:
+    """How low each jamb (`_jambs`) with points below the fitted top reaches."""
+    top = _levels(fitted)[1]
+    return [float(np.quantile(jamb[jamb < top], JAMB_QUANTILE)) for jamb in _jambs(fitted, face, wall)
+            if np.any(jamb < top)]
+
+
 def _levels(opening) -> tuple[float, float]:
     """(bottom, top) of an opening."""
     return opening.position[2] - opening.height / 2, opening.position[2] + opening.height / 2
@@ -211,8 +218,7 @@ def _down_to_its_jambs(fitted: Window, face, wall: Wall) -> Window:
     top changed nothing; widening a window to its sill's or head's reveal lost up to
     0.037: a neighbour's reveal ran on past a narrow pier)."""
     bottom, top = _levels(fitted)
-    lowest = [float(np.quantile(jamb[jamb < top], JAMB_QUANTILE)) for jamb in _jambs(fitted, face, wall)
-              if np.any(jamb < top)]
+    lowest = _jamb_feet(fitted, face, wall)
     if not lowest or not geometry.wall_base(wall) + MIN_SILL < min(lowest) < bottom - JAMB_BELOW:
         return fitted
     return _with_levels(fitted, min(lowest), top)
@@ -231,10 +237,10 @@ def _up_to_its_jambs(fitted: Window, face, wall: Wall) -> Window:
     low by what stands before it as often)."""
     bottom, top = _levels(fitted)
     base = geometry.wall_base(wall)
-    jambs = [jamb[jamb < top] for jamb in _jambs(fitted, face, wall)]
-    if bottom > base + FLOOR_REACH or len(jambs) < 2 or not all(len(jamb) for jamb in jambs):
+    feet = _jamb_feet(fitted, face, wall)
+    if bottom > base + FLOOR_REACH or len(feet) < 2:
         return fitted
-    sill = min(float(np.quantile(jamb, JAMB_QUANTILE)) for jamb in jambs)  # both begin above it
+    sill = min(feet)  # both jambs begin above it
     if sill < base + MIN_SILL or top - sill < WINDOW_MIN_HEIGHT:
         return fitted
     s, z, d, _ = face
